@@ -1,0 +1,48 @@
+//! # ivslam-core
+//!
+//! The part of ivslam that runs on the robot: `#![no_std]`, no heap, no I/O, no clock, no
+//! threads. Every buffer has a capacity fixed by a [`preset`]; large regions (image planes,
+//! pyramids, the CNN arena) live in structs the integrator places (a `static` on an MCU, a `Box`
+//! on a host). The same input gives the same bits on x86-64, AArch64 and the Cortex-M7.
+//!
+//! ## The layers, bottom up
+//!
+//! 1. [`math`]: the only place float functions are called (libm), and the [`math::Real`] trait
+//!    that lets geometry run in `f32` or `f64`.
+//! 2. [`digest`]: FNV-1a over canonical bit patterns; golden and cross-architecture tests compare
+//!    these.
+//! 3. [`rng`]: the seeded PRNG that is the core's only randomness.
+//! 4. [`image`]: checked borrowed views and fixed-capacity planes; [`pgm`]: a checked PGM
+//!    reader; [`pyramid`]: the 8-level,
+//!    factor-1.2 image pyramid (ORB-SLAM2 conventions) in one fixed buffer.
+//! 5. [`geometry`]: SO(3)/SE(3) with exp/log and frame-typed names (`world_from_cam`);
+//!    [`camera`]: the rectified stereo pinhole with analytic Jacobians.
+//! 6. [`preset`]: every capacity of the system, per target (`Qvga`, `Vga`, `Kitti`), with the
+//!    compile-time check that `Qvga` fits 1 MiB.
+//! 7. [`workload`]: reference computations reduced to digests, run identically by the firmware,
+//!    the AArch64 probe and the x86 tests.
+//!
+//! Stages of the frame pipeline (ORB extraction, stereo matching, costmap inference, tracking,
+//! bundle adjustment) are added on top of these, each as its own module.
+
+#![no_std]
+#![forbid(unsafe_code)]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
+#![warn(missing_docs)]
+
+#[cfg(test)]
+extern crate std;
+
+pub mod camera;
+pub mod digest;
+pub mod geometry;
+pub mod image;
+pub mod math;
+pub mod pgm;
+pub mod preset;
+pub mod pyramid;
+pub mod rng;
+pub mod workload;

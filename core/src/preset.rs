@@ -1,0 +1,223 @@
+//! Presets: every capacity of the core, named in one place.
+//!
+//! A preset fixes the largest image it accepts and every table size derived from it. Each preset
+//! is a module ([`qvga`], [`vga`], [`kitti`]) holding the constants and the concrete types they
+//! size, so an integrator writes `preset::qvga::Pyramid` and gets a type whose `size_of` is known
+//! at compile time. [`PresetInfo`] carries the same numbers at run time (for the host's
+//! `ivslam audit` and for validation of input sizes).
+//!
+//! | preset | image | target | features | window | map points |
+//! |---|---|---|---|---|---|
+//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 500 | 5 | 1500 |
+//! | `Vga` | 640×480 | Cortex-A | 1200 | 7 | 5000 |
+//! | `Kitti` | 1241×376 | Cortex-A | 2000 | 10 | 10000 |
+//!
+//! `STATE_BYTES` of a preset is the sum of its [`Component`]s; for `Qvga` a compile-time
+//! assertion checks that the state plus the reserved stack fits the 1 MiB budget.
+
+use crate::pyramid::{self, MAX_LEVELS};
+
+/// One part of a preset's state and its size in bytes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Component {
+    /// What it is.
+    pub name: &'static str,
+    /// `size_of` of its type, bytes.
+    pub bytes: usize,
+}
+
+/// Sum of component sizes (a `const fn`, for compile-time budget checks).
+pub const fn total_bytes(components: &[Component]) -> usize {
+    let mut t = 0;
+    let mut i = 0;
+    while i < components.len() {
+        t += components[i].bytes;
+        i += 1;
+    }
+    t
+}
+
+/// Ceiling division for grid sizes.
+pub const fn div_ceil(a: usize, b: usize) -> usize {
+    a.div_ceil(b)
+}
+
+/// A preset's numbers at run time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PresetInfo {
+    /// Short name (`qvga`, `vga`, `kitti`).
+    pub name: &'static str,
+    /// Largest image width, px.
+    pub width: usize,
+    /// Largest image height, px.
+    pub height: usize,
+    /// Feature budget per image per frame.
+    pub max_features: usize,
+    /// Pyramid levels.
+    pub levels: usize,
+    /// Pyramid scale factor.
+    pub scale_factor: f32,
+    /// Keyframes optimised by the sliding-window BA.
+    pub window_keyframes: usize,
+    /// Map points kept.
+    pub max_map_points: usize,
+    /// Observations the BA window holds.
+    pub max_observations: usize,
+    /// Costmap grid width (cells).
+    pub costmap_width: usize,
+    /// Costmap grid height (cells).
+    pub costmap_height: usize,
+    /// Bytes of the CNN activation arena.
+    pub model_arena_bytes: usize,
+    /// RAM the target board offers for the whole firmware, bytes (0 = no fixed budget).
+    pub ram_budget_bytes: usize,
+    /// Stack reserved out of that budget, bytes.
+    pub stack_reserve_bytes: usize,
+    /// The state's parts and their sizes.
+    pub components: &'static [Component],
+}
+
+impl PresetInfo {
+    /// Sum of all components, bytes.
+    pub const fn state_bytes(&self) -> usize {
+        total_bytes(self.components)
+    }
+
+    /// The preset called `name` (case-insensitive ASCII), if any.
+    pub fn by_name(name: &str) -> Option<&'static PresetInfo> {
+        ALL.iter()
+            .copied()
+            .find(|p| p.name.eq_ignore_ascii_case(name))
+    }
+
+    /// Whether an image of `width × height` fits this preset.
+    pub fn accepts(&self, width: usize, height: usize) -> bool {
+        width > 0 && height > 0 && width <= self.width && height <= self.height
+    }
+}
+
+/// Costmap cells are this many pixels square (output stride of the network).
+pub const COSTMAP_STRIDE: usize = 8;
+/// Pyramid scale factor of every preset (ORB-SLAM2).
+pub const SCALE_FACTOR: f32 = 1.2;
+/// Pyramid levels of every preset (ORB-SLAM2).
+pub const LEVELS: usize = MAX_LEVELS;
+
+macro_rules! define_preset {
+    (
+        $(#[$doc:meta])*
+        $module:ident, $name:literal,
+        width: $w:expr, height: $h:expr, features: $nf:expr, window: $win:expr,
+        map_points: $mp:expr, arena: $arena:expr, ram_budget: $ram:expr, stack_reserve: $stack:expr
+    ) => {
+        $(#[$doc])*
+        pub mod $module {
+            use super::*;
+
+            /// Largest image width, px.
+            pub const WIDTH: usize = $w;
+            /// Largest image height, px.
+            pub const HEIGHT: usize = $h;
+            /// Pixels of the largest image.
+            pub const PIXELS: usize = WIDTH * HEIGHT;
+            /// Feature budget per image per frame.
+            pub const MAX_FEATURES: usize = $nf;
+            /// Pyramid levels.
+            pub const LEVELS: usize = super::LEVELS;
+            /// Pyramid scale factor.
+            pub const SCALE_FACTOR: f32 = super::SCALE_FACTOR;
+            /// Bytes of one image pyramid.
+            pub const PYRAMID_BYTES: usize = pyramid::pyramid_bytes(WIDTH, HEIGHT, LEVELS, SCALE_FACTOR);
+            /// Keyframes in the sliding BA window.
+            pub const WINDOW_KEYFRAMES: usize = $win;
+            /// Map points kept.
+            pub const MAX_MAP_POINTS: usize = $mp;
+            /// Observations in the BA window (every window keyframe at its feature budget).
+            pub const MAX_OBSERVATIONS: usize = WINDOW_KEYFRAMES * MAX_FEATURES;
+            /// Costmap grid width, cells.
+            pub const COSTMAP_WIDTH: usize = div_ceil(WIDTH, COSTMAP_STRIDE);
+            /// Costmap grid height, cells.
+            pub const COSTMAP_HEIGHT: usize = div_ceil(HEIGHT, COSTMAP_STRIDE);
+            /// Bytes of the CNN activation arena.
+            pub const MODEL_ARENA_BYTES: usize = $arena;
+            /// RAM budget of the target board, bytes (0 = none fixed).
+            pub const RAM_BUDGET_BYTES: usize = $ram;
+            /// Stack reserved out of the RAM budget, bytes.
+            pub const STACK_RESERVE_BYTES: usize = $stack;
+
+            /// An image plane of the preset's largest size.
+            pub type Plane = crate::image::Plane<PIXELS>;
+            /// An image pyramid of the preset's largest size.
+            pub type Pyramid = crate::pyramid::Pyramid<PYRAMID_BYTES>;
+
+            /// The state's parts and their sizes.
+            pub const COMPONENTS: &[Component] = &[
+                Component { name: "pyramid (left)", bytes: core::mem::size_of::<Pyramid>() },
+                Component { name: "pyramid (right)", bytes: core::mem::size_of::<Pyramid>() },
+                Component { name: "model arena", bytes: MODEL_ARENA_BYTES },
+                Component { name: "costmap grid", bytes: COSTMAP_WIDTH * COSTMAP_HEIGHT },
+            ];
+            /// Sum of [`COMPONENTS`], bytes.
+            pub const STATE_BYTES: usize = total_bytes(COMPONENTS);
+
+            /// The same numbers at run time.
+            pub const INFO: PresetInfo = PresetInfo {
+                name: $name,
+                width: WIDTH,
+                height: HEIGHT,
+                max_features: MAX_FEATURES,
+                levels: LEVELS,
+                scale_factor: SCALE_FACTOR,
+                window_keyframes: WINDOW_KEYFRAMES,
+                max_map_points: MAX_MAP_POINTS,
+                max_observations: MAX_OBSERVATIONS,
+                costmap_width: COSTMAP_WIDTH,
+                costmap_height: COSTMAP_HEIGHT,
+                model_arena_bytes: MODEL_ARENA_BYTES,
+                ram_budget_bytes: RAM_BUDGET_BYTES,
+                stack_reserve_bytes: STACK_RESERVE_BYTES,
+                components: COMPONENTS,
+            };
+        }
+    };
+}
+
+define_preset!(
+    /// 320×240 on a Cortex-M7 with 1 MiB of SRAM.
+    qvga, "qvga",
+    width: 320, height: 240, features: 500, window: 5,
+    map_points: 1500, arena: 96 * 1024, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
+);
+define_preset!(
+    /// 640×480 (EuRoC-class cameras) on a Cortex-A board.
+    vga, "vga",
+    width: 640, height: 480, features: 1200, window: 7,
+    map_points: 5000, arena: 384 * 1024, ram_budget: 0, stack_reserve: 256 * 1024
+);
+define_preset!(
+    /// 1241×376 (KITTI) on a Cortex-A board.
+    kitti, "kitti",
+    width: 1241, height: 376, features: 2000, window: 10,
+    map_points: 10000, arena: 768 * 1024, ram_budget: 0, stack_reserve: 256 * 1024
+);
+
+/// Every preset, smallest first.
+pub const ALL: &[&PresetInfo] = &[&qvga::INFO, &vga::INFO, &kitti::INFO];
+
+// The Cortex-M7 preset must fit its SRAM with the stack reserve to spare.
+const _: () = assert!(qvga::STATE_BYTES + qvga::STACK_RESERVE_BYTES <= qvga::RAM_BUDGET_BYTES);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lookup_and_limits() {
+        assert_eq!(PresetInfo::by_name("QVGA").map(|p| p.width), Some(320));
+        assert!(PresetInfo::by_name("nope").is_none());
+        assert!(kitti::INFO.accepts(1226, 370));
+        assert!(!qvga::INFO.accepts(321, 240));
+        assert_eq!(kitti::COSTMAP_WIDTH, 156);
+        assert_eq!(qvga::INFO.state_bytes(), qvga::STATE_BYTES);
+    }
+}

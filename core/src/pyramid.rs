@@ -1,0 +1,403 @@
+//! Image pyramids (ORB-SLAM2 conventions): `levels` images, each `1/scale` the size of the one
+//! before, made by bilinear downscaling of the previous level.
+//!
+//! Level `l` has size `round(W / s^l) × round(H / s^l)` where `s^l` is accumulated by repeated
+//! `f32` multiplication, exactly as [`level_dim`] computes it (a `const fn`, so presets size
+//! their pyramid buffers at compile time with the same arithmetic used at run time).
+//!
+//! Downscaling is OpenCV's `INTER_LINEAR` geometry (pixel centres aligned, source coordinate
+//! `(x + 0.5)·scale − 0.5`, clamped at the borders) computed in fixed point: weights are
+//! quantised to 11 bits and the result is rounded half up from 22 fractional bits. It is pure
+//! integer arithmetic after the per-column tables, hence bit-identical on every target.
+//!
+//! Capacity: all levels live in one `[u8; BYTES]`; [`pyramid_bytes`] gives the bytes a size
+//! needs. Widths above [`MAX_IMAGE_WIDTH`] are rejected.
+
+use crate::image::{ImageError, ImageView};
+
+/// Most pyramid levels any preset uses (ORB-SLAM2's default).
+pub const MAX_LEVELS: usize = 8;
+/// Widest image the core accepts (column tables of the resizer live on the stack).
+pub const MAX_IMAGE_WIDTH: usize = 2048;
+/// Fractional bits of the bilinear weights (OpenCV's `INTER_RESIZE_COEF_BITS`).
+const COEF_BITS: u32 = 11;
+const COEF_ONE: i32 = 1 << COEF_BITS;
+
+/// `s^level`, accumulated in `f32` by repeated multiplication (ORB-SLAM2's `mvScaleFactor`).
+pub const fn scale_factor(level: usize, scale: f32) -> f32 {
+    let mut f = 1.0f32;
+    let mut i = 0;
+    while i < level {
+        f *= scale;
+        i += 1;
+    }
+    f
+}
+
+/// The size of dimension `dim` at `level`: `round(dim / s^level)`, at least 1.
+pub const fn level_dim(dim: usize, level: usize, scale: f32) -> usize {
+    let inv = 1.0f32 / scale_factor(level, scale);
+    let v = (dim as f32 * inv + 0.5) as usize;
+    if v == 0 {
+        1
+    } else {
+        v
+    }
+}
+
+/// Bytes all `levels` of a `width × height` pyramid need.
+pub const fn pyramid_bytes(width: usize, height: usize, levels: usize, scale: f32) -> usize {
+    let mut total = 0;
+    let mut l = 0;
+    while l < levels {
+        total += level_dim(width, l, scale) * level_dim(height, l, scale);
+        l += 1;
+    }
+    total
+}
+
+/// Why a pyramid could not be built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PyramidError {
+    /// The level count is 0 or above [`MAX_LEVELS`].
+    BadLevelCount(usize),
+    /// The scale factor is not a finite number in (1, 4].
+    BadScale,
+    /// The source image is too large or otherwise unusable.
+    Image(ImageError),
+}
+
+impl core::fmt::Display for PyramidError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::BadLevelCount(n) => write!(f, "pyramid level count {n} not in 1..={MAX_LEVELS}"),
+            Self::BadScale => write!(f, "pyramid scale factor must be finite and in (1, 4]"),
+            Self::Image(e) => write!(f, "pyramid source: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for PyramidError {}
+
+impl From<ImageError> for PyramidError {
+    fn from(e: ImageError) -> Self {
+        Self::Image(e)
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Level {
+    offset: usize,
+    width: usize,
+    height: usize,
+}
+
+/// Per-level scale tables of a pyramid (ORB-SLAM2's `mvScaleFactor`, `mvLevelSigma2`…).
+#[derive(Clone, Copy, Debug)]
+pub struct Scales {
+    levels: usize,
+    scale: [f32; MAX_LEVELS],
+    inv_scale: [f32; MAX_LEVELS],
+    sigma2: [f32; MAX_LEVELS],
+    inv_sigma2: [f32; MAX_LEVELS],
+}
+
+impl Scales {
+    /// Tables for `levels` levels of factor `s` (unchecked: use [`Scales::checked`] on input).
+    pub const fn new(levels: usize, s: f32) -> Self {
+        let mut t = Self {
+            levels,
+            scale: [1.0; MAX_LEVELS],
+            inv_scale: [1.0; MAX_LEVELS],
+            sigma2: [1.0; MAX_LEVELS],
+            inv_sigma2: [1.0; MAX_LEVELS],
+        };
+        let mut l = 0;
+        while l < MAX_LEVELS {
+            let f = scale_factor(l, s);
+            t.scale[l] = f;
+            t.inv_scale[l] = 1.0 / f;
+            t.sigma2[l] = f * f;
+            t.inv_sigma2[l] = 1.0 / (f * f);
+            l += 1;
+        }
+        t
+    }
+
+    /// Tables after validating the level count and factor.
+    pub fn checked(levels: usize, s: f32) -> Result<Self, PyramidError> {
+        if levels == 0 || levels > MAX_LEVELS {
+            return Err(PyramidError::BadLevelCount(levels));
+        }
+        if !(s > 1.0 && s <= 4.0) {
+            return Err(PyramidError::BadScale);
+        }
+        Ok(Self::new(levels, s))
+    }
+
+    /// Number of levels.
+    #[inline]
+    pub fn levels(&self) -> usize {
+        self.levels
+    }
+    /// `s^level` (level clamped to the table).
+    #[inline]
+    pub fn scale(&self, level: usize) -> f32 {
+        self.scale[level.min(MAX_LEVELS - 1)]
+    }
+    /// `1 / s^level`.
+    #[inline]
+    pub fn inv_scale(&self, level: usize) -> f32 {
+        self.inv_scale[level.min(MAX_LEVELS - 1)]
+    }
+    /// Measurement variance at `level`: `s^(2·level)` px².
+    #[inline]
+    pub fn sigma2(&self, level: usize) -> f32 {
+        self.sigma2[level.min(MAX_LEVELS - 1)]
+    }
+    /// Information of one pixel coordinate at `level`: `1 / s^(2·level)`.
+    #[inline]
+    pub fn inv_sigma2(&self, level: usize) -> f32 {
+        self.inv_sigma2[level.min(MAX_LEVELS - 1)]
+    }
+}
+
+/// An image pyramid whose levels share one `[u8; BYTES]` buffer.
+pub struct Pyramid<const BYTES: usize> {
+    data: [u8; BYTES],
+    levels: [Level; MAX_LEVELS],
+    scales: Scales,
+    built: usize,
+}
+
+impl<const BYTES: usize> Default for Pyramid<BYTES> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const BYTES: usize> Pyramid<BYTES> {
+    /// Capacity in bytes (all levels).
+    pub const CAPACITY: usize = BYTES;
+
+    /// An empty pyramid.
+    pub const fn new() -> Self {
+        Self {
+            data: [0; BYTES],
+            levels: [Level {
+                offset: 0,
+                width: 0,
+                height: 0,
+            }; MAX_LEVELS],
+            scales: Scales::new(1, 1.2),
+            built: 0,
+        }
+    }
+
+    /// Builds `levels` levels of factor `scale` from `src` (level 0 is a copy of `src`).
+    ///
+    /// On error the pyramid is left empty.
+    pub fn build(
+        &mut self,
+        src: &ImageView<'_>,
+        levels: usize,
+        scale: f32,
+    ) -> Result<(), PyramidError> {
+        self.built = 0;
+        let scales = Scales::checked(levels, scale)?;
+        let (w, h) = (src.width(), src.height());
+        let needed = pyramid_bytes(w, h, levels, scale);
+        if w > MAX_IMAGE_WIDTH || needed > BYTES {
+            return Err(PyramidError::Image(ImageError::TooLarge {
+                width: w,
+                height: h,
+                capacity: BYTES,
+            }));
+        }
+        let mut offset = 0;
+        for l in 0..levels {
+            let (lw, lh) = (level_dim(w, l, scale), level_dim(h, l, scale));
+            self.levels[l] = Level {
+                offset,
+                width: lw,
+                height: lh,
+            };
+            offset += lw * lh;
+        }
+        // Level 0: copy.
+        for y in 0..h {
+            self.data[y * w..(y + 1) * w].copy_from_slice(src.row(y));
+        }
+        for l in 1..levels {
+            let prev = self.levels[l - 1];
+            let cur = self.levels[l];
+            let (head, tail) = self.data.split_at_mut(cur.offset);
+            let src_px = &head[prev.offset..prev.offset + prev.width * prev.height];
+            let dst_px = &mut tail[..cur.width * cur.height];
+            resize_bilinear(
+                src_px,
+                prev.width,
+                prev.height,
+                dst_px,
+                cur.width,
+                cur.height,
+            );
+        }
+        self.scales = scales;
+        self.built = levels;
+        Ok(())
+    }
+
+    /// Number of built levels (0 before a successful [`Pyramid::build`]).
+    pub fn levels(&self) -> usize {
+        self.built
+    }
+
+    /// Scale tables of the built pyramid.
+    pub fn scales(&self) -> &Scales {
+        &self.scales
+    }
+
+    /// Level `l`, or `None` if it was not built.
+    pub fn level(&self, l: usize) -> Option<ImageView<'_>> {
+        if l >= self.built {
+            return None;
+        }
+        let lv = self.levels[l];
+        ImageView::packed(
+            &self.data[lv.offset..lv.offset + lv.width * lv.height],
+            lv.width,
+            lv.height,
+        )
+        .ok()
+    }
+
+    /// Feeds every built level to a digest.
+    pub fn digest_into(&self, d: &mut crate::digest::Digest) {
+        d.u32(self.built as u32);
+        for l in 0..self.built {
+            if let Some(v) = self.level(l) {
+                v.digest_into(d);
+            }
+        }
+    }
+}
+
+/// Source index and 11-bit weight of the right neighbour, per destination coordinate.
+#[inline]
+fn coefficient(dst: usize, src_len: usize, ratio: f32) -> (usize, i32) {
+    let f = (dst as f32 + 0.5) * ratio - 0.5;
+    let fl = crate::math::floor(f);
+    let mut i = fl as i64;
+    let mut frac = f - fl;
+    if i < 0 {
+        i = 0;
+        frac = 0.0;
+    }
+    if i as usize >= src_len - 1 {
+        i = (src_len - 1) as i64;
+        frac = 0.0;
+    }
+    let w1 = crate::math::round_to_i32(frac * COEF_ONE as f32).clamp(0, COEF_ONE);
+    (i as usize, w1)
+}
+
+/// Bilinear resize of packed `src` (`sw × sh`) into packed `dst` (`dw × dh`), fixed point.
+///
+/// Preconditions (checked by the caller): `dw ≤ MAX_IMAGE_WIDTH`, buffers hold their images.
+pub fn resize_bilinear(src: &[u8], sw: usize, sh: usize, dst: &mut [u8], dw: usize, dh: usize) {
+    if sw == 0 || sh == 0 || dw == 0 || dh == 0 || dw > MAX_IMAGE_WIDTH {
+        return;
+    }
+    let rx = sw as f32 / dw as f32;
+    let ry = sh as f32 / dh as f32;
+    let mut xi = [0u16; MAX_IMAGE_WIDTH];
+    let mut xw = [0u16; MAX_IMAGE_WIDTH];
+    for x in 0..dw {
+        let (i, w) = coefficient(x, sw, rx);
+        xi[x] = i as u16;
+        xw[x] = w as u16;
+    }
+    for y in 0..dh {
+        let (iy, wy1) = coefficient(y, sh, ry);
+        let wy0 = COEF_ONE - wy1;
+        let iy1 = (iy + 1).min(sh - 1);
+        let r0 = &src[iy * sw..(iy + 1) * sw];
+        let r1 = &src[iy1 * sw..(iy1 + 1) * sw];
+        let out = &mut dst[y * dw..(y + 1) * dw];
+        for x in 0..dw {
+            let i0 = xi[x] as usize;
+            let i1 = (i0 + 1).min(sw - 1);
+            let wx1 = xw[x] as i32;
+            let wx0 = COEF_ONE - wx1;
+            let h0 = r0[i0] as i32 * wx0 + r0[i1] as i32 * wx1;
+            let h1 = r1[i0] as i32 * wx0 + r1[i1] as i32 * wx1;
+            let v = (h0 * wy0 + h1 * wy1 + (1 << (2 * COEF_BITS - 1))) >> (2 * COEF_BITS);
+            out[x] = v as u8;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn level_sizes_match_orbslam() {
+        // ORB-SLAM2 on KITTI 1241×376 at s = 1.2.
+        let w: [usize; 8] = core::array::from_fn(|l| level_dim(1241, l, 1.2));
+        assert_eq!(w, [1241, 1034, 862, 718, 598, 499, 416, 346]);
+        assert_eq!(level_dim(320, 7, 1.2), 89);
+        assert_eq!(pyramid_bytes(4, 4, 1, 1.2), 16);
+    }
+
+    #[test]
+    fn constant_image_stays_constant() {
+        let src = [93u8; 64 * 48];
+        let mut p = Pyramid::<{ pyramid_bytes(64, 48, 8, 1.2) }>::new();
+        p.build(&ImageView::packed(&src, 64, 48).unwrap(), 8, 1.2)
+            .unwrap();
+        assert_eq!(p.levels(), 8);
+        for l in 0..8 {
+            let v = p.level(l).unwrap();
+            for y in 0..v.height() {
+                assert!(v.row(y).iter().all(|&b| b == 93));
+            }
+        }
+        assert!(p.level(8).is_none());
+    }
+
+    #[test]
+    fn rejects_bad_input() {
+        let src = [0u8; 64 * 48];
+        let img = ImageView::packed(&src, 64, 48).unwrap();
+        let mut small = Pyramid::<1000>::new();
+        assert!(matches!(
+            small.build(&img, 8, 1.2),
+            Err(PyramidError::Image(_))
+        ));
+        assert_eq!(small.levels(), 0);
+        let mut p = Pyramid::<{ 64 * 48 * 4 }>::new();
+        assert_eq!(p.build(&img, 0, 1.2), Err(PyramidError::BadLevelCount(0)));
+        assert_eq!(p.build(&img, 9, 1.2), Err(PyramidError::BadLevelCount(9)));
+        assert_eq!(p.build(&img, 8, f32::NAN), Err(PyramidError::BadScale));
+        assert_eq!(p.build(&img, 8, 1.0), Err(PyramidError::BadScale));
+    }
+
+    #[test]
+    fn halving_averages_pairs() {
+        // Scale 2 maps each output pixel to the midpoint of two inputs: exact average.
+        let src: [u8; 8] = [0, 100, 50, 50, 200, 0, 10, 30];
+        let mut dst = [0u8; 4];
+        resize_bilinear(&src, 8, 1, &mut dst, 4, 1);
+        assert_eq!(dst, [50, 50, 100, 20]);
+    }
+
+    #[test]
+    fn scales_tables() {
+        let s = Scales::checked(8, 1.2).unwrap();
+        assert!((s.scale(7) - 3.583_18).abs() < 1e-4);
+        assert!((s.sigma2(1) - 1.44).abs() < 1e-6);
+        assert!((s.inv_sigma2(2) * s.sigma2(2) - 1.0).abs() < 1e-6);
+    }
+}

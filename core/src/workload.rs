@@ -1,0 +1,198 @@
+//! Reference workloads: the same computation on every target, reduced to digests.
+//!
+//! The firmware under QEMU (Cortex-M7), the AArch64 probe under qemu-user and the x86-64 tests all
+//! call these functions on the same input and print the same digests; equal digests are the
+//! determinism contract of DESIGN.md §5 made testable. Later stages add their own workloads here.
+
+use crate::camera::StereoCamera;
+use crate::digest::Digest;
+use crate::geometry::Se3;
+use crate::image::ImageView;
+use crate::pyramid::{Pyramid, PyramidError};
+use crate::rng::Rng;
+use nalgebra::{Vector3, Vector6};
+
+/// Digests of the foundation workload.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FoundationDigests {
+    /// All levels of the image pyramid (8 levels, factor 1.2).
+    pub pyramid: u64,
+    /// A grid of points through a chain of SE(3) transforms, projected in stereo (f32).
+    pub geometry_f32: u64,
+    /// The same in f64 (soft-float on the Cortex-M7).
+    pub geometry_f64: u64,
+}
+
+/// Transforms in the chain.
+const CHAIN: usize = 12;
+/// Grid of points, per side.
+const GRID: usize = 16;
+
+fn geometry_digest<T: crate::math::Real>() -> u64 {
+    let mut rng = Rng::new(0x1D5_1A3);
+    let mut d = Digest::new();
+    let Ok(cam) = StereoCamera::new(
+        T::lit(458.654),
+        T::lit(457.296),
+        T::lit(160.0),
+        T::lit(120.0),
+        T::lit(0.11),
+    ) else {
+        return 0;
+    };
+    // cam_from_world built as a chain of small random motions.
+    let mut cam_from_world = Se3::<T>::identity();
+    for _ in 0..CHAIN {
+        let xi = Vector6::from_fn(|i, _| {
+            let s = if i < 3 { 0.3 } else { 0.15 };
+            T::lit(rng.uniform(-s, s))
+        });
+        cam_from_world = Se3::exp(&xi) * cam_from_world;
+        let log = cam_from_world.log();
+        for k in 0..6 {
+            d.f64(log[k].to_f64());
+        }
+    }
+    let world_from_cam = cam_from_world.inverse();
+    for gy in 0..GRID {
+        for gx in 0..GRID {
+            let depth = 2.0 + 0.37 * (gx + gy) as f64;
+            let uv = nalgebra::Vector2::new(T::lit(20.0 * gx as f64), T::lit(15.0 * gy as f64));
+            let p_cam = cam.unproject(&uv, T::lit(depth));
+            let p_world = world_from_cam.act(&p_cam);
+            let back = cam_from_world.act(&p_world);
+            match cam.project_stereo(&(back + Vector3::new(T::lit(0.01), T::zero(), T::zero()))) {
+                Some(m) => {
+                    d.f64(m.x.to_f64()).f64(m.y.to_f64()).f64(m.z.to_f64());
+                }
+                None => {
+                    d.u8(0xff);
+                }
+            }
+        }
+    }
+    d.value()
+}
+
+/// Builds the pyramid of `image` into `pyramid` and runs the geometry chain.
+pub fn foundation<const B: usize>(
+    image: &ImageView<'_>,
+    pyramid: &mut Pyramid<B>,
+) -> Result<FoundationDigests, PyramidError> {
+    pyramid.build(image, crate::preset::LEVELS, crate::preset::SCALE_FACTOR)?;
+    let mut d = Digest::new();
+    pyramid.digest_into(&mut d);
+    Ok(FoundationDigests {
+        pyramid: d.value(),
+        geometry_f32: geometry_digest::<f32>(),
+        geometry_f64: geometry_digest::<f64>(),
+    })
+}
+
+/// Writes a deterministic textured test image (value noise at three octaves) into `out`.
+///
+/// Used where a real frame is not needed (firmware smoke inputs, unit tests).
+pub fn test_pattern(out: &mut [u8], width: usize, height: usize, seed: u64) {
+    let mut rng = Rng::new(seed);
+    let mut lattice = [[0u8; 33]; 33];
+    for row in lattice.iter_mut() {
+        for v in row.iter_mut() {
+            *v = (rng.next_u32() >> 24) as u8;
+        }
+    }
+    for y in 0..height {
+        for x in 0..width {
+            if let Some(px) = out.get_mut(y * width + x) {
+                let mut acc = 0u32;
+                for (oct, cell) in [(0u32, 32usize), (1, 12), (2, 5)] {
+                    let (cx, cy) = (x / cell, y / cell);
+                    let (fx, fy) = ((x % cell) as u32, (y % cell) as u32);
+                    let l = |i: usize, j: usize| {
+                        u32::from(
+                            lattice[(j + oct as usize * 7) % 33][(i + oct as usize * 11) % 33],
+                        )
+                    };
+                    let c = cell as u32;
+                    let top = l(cx % 32, cy % 32) * (c - fx) + l((cx + 1) % 32, cy % 32) * fx;
+                    let bot =
+                        l(cx % 32, (cy + 1) % 32) * (c - fx) + l((cx + 1) % 32, (cy + 1) % 32) * fx;
+                    acc += (top * (c - fy) + bot * fy) / (c * c) >> oct;
+                }
+                *px = (acc * 4 / 7).min(255) as u8;
+            }
+        }
+    }
+}
+
+/// Writes the foundation digests as `key = value` lines (the format every target prints).
+pub fn write_foundation(w: &mut dyn core::fmt::Write, d: &FoundationDigests) -> core::fmt::Result {
+    writeln!(w, "digest.pyramid = {:#018x}", d.pyramid)?;
+    writeln!(w, "digest.geometry_f32 = {:#018x}", d.geometry_f32)?;
+    writeln!(w, "digest.geometry_f64 = {:#018x}", d.geometry_f64)
+}
+
+/// Resources the reference workloads need, sized by the `Qvga` preset (the firmware's).
+pub struct Workspace {
+    /// Pyramid of the input image.
+    pub pyramid: crate::preset::qvga::Pyramid,
+}
+
+impl Default for Workspace {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Workspace {
+    /// An empty workspace (a `const fn`, so a firmware can hold it in a `static`).
+    pub const fn new() -> Self {
+        Self {
+            pyramid: Pyramid::new(),
+        }
+    }
+}
+
+/// Why a workload report could not be produced.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WorkloadError {
+    /// The input is not a usable PGM image.
+    Input(crate::pgm::PgmError),
+    /// The image does not fit the workspace.
+    Pyramid(PyramidError),
+    /// Writing the report failed.
+    Format,
+}
+
+impl core::fmt::Display for WorkloadError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Input(e) => write!(f, "input image: {e}"),
+            Self::Pyramid(e) => write!(f, "{e}"),
+            Self::Format => write!(f, "could not write the report"),
+        }
+    }
+}
+
+impl core::error::Error for WorkloadError {}
+
+impl From<core::fmt::Error> for WorkloadError {
+    fn from(_: core::fmt::Error) -> Self {
+        Self::Format
+    }
+}
+
+/// Runs every reference workload on the PGM image in `pgm_bytes` and writes the report lines.
+///
+/// This is the exact computation and output format of the firmware, the AArch64 probe and the
+/// x86-64 tests.
+pub fn report(
+    pgm_bytes: &[u8],
+    ws: &mut Workspace,
+    out: &mut dyn core::fmt::Write,
+) -> Result<(), WorkloadError> {
+    let image = crate::pgm::parse(pgm_bytes).map_err(WorkloadError::Input)?;
+    writeln!(out, "input = {}x{}", image.width(), image.height())?;
+    let d = foundation(&image, &mut ws.pyramid).map_err(WorkloadError::Pyramid)?;
+    write_foundation(out, &d)?;
+    Ok(())
+}

@@ -1,0 +1,3 @@
+//! The `ivslam` subcommands, one module each.
+
+pub mod audit;

@@ -1,0 +1,31 @@
+//! The `ivslam` command line.
+
+use clap::{Parser, Subcommand};
+use ivslam_host::cmd;
+
+/// ivslam: introspective stereo visual SLAM for small robot boards.
+///
+/// Every subcommand prints what it does; `ivslam <command> --help` explains its options.
+#[derive(Parser, Debug)]
+#[command(name = "ivslam", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Print the core's memory per component for a preset (what a board must hold).
+    Audit(cmd::audit::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Audit(a) => cmd::audit::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
