@@ -32,11 +32,14 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 #![warn(missing_docs)]
+// `!(x > 0.0)` is how the core rejects NaN together with out-of-range values; keep it.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 #[cfg(test)]
 extern crate std;
 
 pub mod camera;
+pub mod costmap;
 pub mod digest;
 pub mod geometry;
 pub mod image;

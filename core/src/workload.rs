@@ -116,7 +116,7 @@ pub fn test_pattern(out: &mut [u8], width: usize, height: usize, seed: u64) {
                     let top = l(cx % 32, cy % 32) * (c - fx) + l((cx + 1) % 32, cy % 32) * fx;
                     let bot =
                         l(cx % 32, (cy + 1) % 32) * (c - fx) + l((cx + 1) % 32, (cy + 1) % 32) * fx;
-                    acc += (top * (c - fy) + bot * fy) / (c * c) >> oct;
+                    acc += ((top * (c - fy) + bot * fy) / (c * c)) >> oct;
                 }
                 *px = (acc * 4 / 7).min(255) as u8;
             }
