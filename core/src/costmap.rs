@@ -119,11 +119,7 @@ impl<'a> CostmapView<'a> {
                 n += 1;
             }
         }
-        if n == 0 {
-            0
-        } else {
-            ((sum + n / 2) / n) as u8
-        }
+        (sum + n / 2).checked_div(n).unwrap_or(0) as u8
     }
 }
 
