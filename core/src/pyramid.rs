@@ -103,6 +103,16 @@ pub struct Scales {
 }
 
 impl Scales {
+    /// No levels, all tables zero (the state of an unbuilt pyramid; all-zero bytes so that a
+    /// `static` pyramid lands in `.bss`, not `.data`).
+    pub const EMPTY: Self = Self {
+        levels: 0,
+        scale: [0.0; MAX_LEVELS],
+        inv_scale: [0.0; MAX_LEVELS],
+        sigma2: [0.0; MAX_LEVELS],
+        inv_sigma2: [0.0; MAX_LEVELS],
+    };
+
     /// Tables for `levels` levels of factor `s` (unchecked: use [`Scales::checked`] on input).
     pub const fn new(levels: usize, s: f32) -> Self {
         let mut t = Self {
@@ -180,7 +190,7 @@ impl<const BYTES: usize> Pyramid<BYTES> {
     /// Capacity in bytes (all levels).
     pub const CAPACITY: usize = BYTES;
 
-    /// An empty pyramid.
+    /// An empty pyramid. All-zero bytes: a `static` one costs no flash and no start-up copy.
     pub const fn new() -> Self {
         Self {
             data: [0; BYTES],
@@ -189,7 +199,7 @@ impl<const BYTES: usize> Pyramid<BYTES> {
                 width: 0,
                 height: 0,
             }; MAX_LEVELS],
-            scales: Scales::new(1, 1.2),
+            scales: Scales::EMPTY,
             built: 0,
         }
     }

@@ -127,3 +127,76 @@ pub fn digest_lines(report: &str) -> String {
         .map(|l| format!("{l}\n"))
         .collect()
 }
+
+/// The cargo binary driving this test run.
+fn cargo() -> Command {
+    Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
+}
+
+/// Builds the Cortex-M7 firmware (release) and returns the ELF's path.
+pub fn build_firmware() -> PathBuf {
+    let dir = repo_root().join("firmware-sim");
+    let (ok, _, err) = run(cargo()
+        .current_dir(&dir)
+        .args(["build", "--release", "--quiet"]));
+    assert!(ok, "firmware build failed:\n{err}");
+    dir.join("target/thumbv7em-none-eabihf/release/ivslam-firmware-sim")
+}
+
+/// Runs the firmware ELF in QEMU on `input` (through `firmware-sim/run.sh`):
+/// (exit success, semihosting stdout, stderr).
+pub fn run_firmware(elf: &Path, input: &Path) -> (bool, String, String) {
+    run(Command::new(repo_root().join("firmware-sim/run.sh"))
+        .arg(elf)
+        .arg(input))
+}
+
+/// Builds the AArch64 probe (static, `aarch64-unknown-linux-gnu`) in its own target dir and
+/// returns the binary's path.
+pub fn build_aarch64_probe() -> PathBuf {
+    let target_dir = repo_root().join("target/aarch64-probe");
+    let (ok, _, err) = run(cargo()
+        .current_dir(repo_root())
+        .args([
+            "build",
+            "--release",
+            "--quiet",
+            "-p",
+            "ivslam-aarch64-probe",
+            "--target",
+            "aarch64-unknown-linux-gnu",
+            "--target-dir",
+        ])
+        .arg(&target_dir));
+    assert!(ok, "aarch64 probe build failed:\n{err}");
+    target_dir.join("aarch64-unknown-linux-gnu/release/ivslam-aarch64-probe")
+}
+
+/// Value of the `key = value` line `key` in a report.
+pub fn report_value<'a>(report: &'a str, key: &str) -> Option<&'a str> {
+    report.lines().find_map(|l| {
+        let (k, v) = l.split_once(" = ")?;
+        (k == key).then_some(v)
+    })
+}
+
+/// Sizes of the ELF sections that matter for a board: `.text`, `.rodata`, `.data`, `.bss`,
+/// `.uninit`, one `name = bytes` line each.
+pub fn section_sizes(elf: &Path) -> String {
+    use object::{Object, ObjectSection};
+    let bytes = std::fs::read(elf).unwrap_or_else(|e| panic!("read {}: {e}", elf.display()));
+    let file = object::File::parse(&*bytes).expect("parse firmware ELF");
+    let mut out = String::new();
+    for name in [
+        ".vector_table",
+        ".text",
+        ".rodata",
+        ".data",
+        ".bss",
+        ".uninit",
+    ] {
+        let size = file.section_by_name(name).map(|s| s.size()).unwrap_or(0);
+        out += &format!("{name} = {size}\n");
+    }
+    out
+}

@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# Runs every check of the project, from a fresh machine:
+#   formatting, clippy (warnings denied), all tests (incl. cross-architecture digests under QEMU),
+#   the core built for thumbv7em-none-eabihf and aarch64-unknown-none, and the Cortex-M7
+#   firmware under QEMU against its golden output.
+# It installs what a fresh machine lacks: the Rust targets (rustup) and, when run as root on
+# Debian, QEMU and the AArch64 cross linker (apt). Otherwise it says what to install.
+# Usage: bash tests/run-all.sh        (from anywhere; IVSLAM_DATA overrides ../shared/data)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+start=$(date +%s)
+step() { printf '\n==> %s  (+%ss)\n' "$*" "$(( $(date +%s) - start ))"; }
+
+step "toolchain and targets"
+command -v rustup >/dev/null || { echo "error: rustup not found; install Rust from rustup.rs" >&2; exit 1; }
+rustup show active-toolchain >/dev/null   # installs the pinned toolchain of rust-toolchain.toml
+rustup component add rustfmt clippy >/dev/null
+rustup target add thumbv7em-none-eabihf aarch64-unknown-none aarch64-unknown-linux-gnu >/dev/null
+
+step "system packages (QEMU, AArch64 cross linker)"
+need=()
+command -v qemu-system-arm >/dev/null || need+=(qemu-system-arm)
+command -v qemu-aarch64 >/dev/null || need+=(qemu-user)
+command -v aarch64-linux-gnu-gcc >/dev/null || need+=(gcc-aarch64-linux-gnu libc6-dev-arm64-cross)
+if [ ${#need[@]} -gt 0 ]; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+        echo "installing: ${need[*]}"
+        apt-get update -qq
+        for p in "${need[@]}"; do
+            DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "$p" >/dev/null
+        done
+    else
+        echo "error: missing ${need[*]}; install them (Debian: sudo apt-get install ${need[*]})" >&2
+        exit 1
+    fi
+fi
+
+step "cargo fmt --check"
+cargo fmt --all -- --check
+cargo fmt --manifest-path firmware-sim/Cargo.toml -- --check
+
+step "cargo clippy -D warnings"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+(cd firmware-sim && cargo clippy --release --locked -- -D warnings)
+
+step "core for bare-metal targets"
+cargo build -p ivslam-core --release --locked --target thumbv7em-none-eabihf
+cargo build -p ivslam-core --release --locked --target aarch64-unknown-none
+
+step "firmware under QEMU (Cortex-M7, mps2-an500) against its golden output"
+(cd firmware-sim && cargo build --release --locked)
+fw_out=$(firmware-sim/run.sh firmware-sim/target/thumbv7em-none-eabihf/release/ivslam-firmware-sim tests/data/pattern_qvga.pgm)
+echo "$fw_out"
+diff -u tests/golden/firmware_stdout.txt <(echo "$fw_out") || {
+    echo "error: firmware output differs from tests/golden/firmware_stdout.txt" >&2
+    echo "(if intended: IVSLAM_BLESS=1 cargo test -p ivslam-tests --test cross_arch)" >&2
+    exit 1
+}
+
+step "cargo test --workspace"
+cargo test --workspace --locked
+
+step "done in $(( $(date +%s) - start ))s"
