@@ -125,6 +125,32 @@ fn read_file(path: &[u8], buf: &mut [u8]) -> usize {
     len
 }
 
+/// Deliberate faults, so tests can check that the firmware always exits (never hangs):
+/// `@fault` reads unmapped memory (a bus fault escalated to HardFault); `@overflow` recurses
+/// until the stack runs off the bottom of its region.
+fn selftest(arg: &[u8]) {
+    match arg {
+        b"@fault" => {
+            // SAFETY: deliberately invalid; the HardFault handler exits.
+            let v = unsafe { core::ptr::read_volatile(0xF000_0000 as *const u32) };
+            hprintln!("unreachable: read {}", v);
+        }
+        b"@overflow" => {
+            hprintln!("recursed {}", recurse(0));
+        }
+        _ => {}
+    }
+}
+
+#[inline(never)]
+fn recurse(depth: u32) -> u32 {
+    let pad = core::hint::black_box([depth; 64]);
+    if depth == u32::MAX {
+        return pad[0];
+    }
+    recurse(depth + 1).wrapping_add(core::hint::black_box(pad[1]))
+}
+
 fn addr(p: *const u32) -> usize {
     p as usize
 }
@@ -161,6 +187,7 @@ fn main() -> ! {
     let (ws, input) = unsafe { (&mut *addr_of_mut!(WORKSPACE), &mut *addr_of_mut!(INPUT)) };
     let mut cmdline = [0u8; CMDLINE_CAPACITY];
     let path = input_path(&mut cmdline);
+    selftest(path);
     let n = read_file(path, input);
     let mut out = Out;
     if let Err(e) = workload::report(&input[..n], ws, &mut out) {

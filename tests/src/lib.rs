@@ -147,6 +147,7 @@ pub fn build_firmware() -> PathBuf {
 /// (exit success, semihosting stdout, stderr).
 pub fn run_firmware(elf: &Path, input: &Path) -> (bool, String, String) {
     run(Command::new(repo_root().join("firmware-sim/run.sh"))
+        .env("IVSLAM_QEMU_TIMEOUT", "120")
         .arg(elf)
         .arg(input))
 }

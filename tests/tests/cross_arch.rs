@@ -100,3 +100,25 @@ fn firmware_rejects_missing_and_truncated_input() {
     assert!(stdout.contains("truncated"), "{stdout}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn firmware_exits_on_hardfault_and_stack_overflow() {
+    if !require_tool("qemu-system-arm", "Debian: apt-get install qemu-system-arm") {
+        return;
+    }
+    let elf = build_firmware();
+    // A bus fault escalates to HardFault, whose handler reports and exits with failure.
+    let (ok, stdout, _) = run_firmware(&elf, std::path::Path::new("@fault"));
+    assert!(!ok);
+    assert!(stdout.contains("HardFault"), "{stdout}");
+    // The stack sits below the statics: running off its bottom faults (QEMU reports a lockup
+    // and exits non-zero) instead of silently corrupting .bss, and never hangs.
+    let t0 = std::time::Instant::now();
+    let (ok, stdout, stderr) = run_firmware(&elf, std::path::Path::new("@overflow"));
+    assert!(!ok, "stack overflow must not exit successfully:\n{stdout}");
+    assert!(
+        stdout.contains("HardFault") || stderr.contains("Lockup"),
+        "stdout:\n{stdout}\nstderr:\n{stderr}"
+    );
+    assert!(t0.elapsed().as_secs() < 300, "QEMU took too long to stop");
+}
