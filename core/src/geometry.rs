@@ -174,6 +174,17 @@ impl<T: Real> core::ops::Mul for So3<T> {
     }
 }
 
+impl So3<f32> {
+    /// The identity rotation as a constant (for `const fn` constructors of fixed-size state).
+    pub const IDENTITY: Self = Self {
+        m: Matrix3::from_array_storage(nalgebra::ArrayStorage([
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ])),
+    };
+}
+
 /// A rigid transform `p ↦ R·p + t`. Name values by frames: `world_from_cam`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Se3<T: Real> {
@@ -220,6 +231,14 @@ fn v_inverse<T: Real>(w: &Vector3<T>) -> Matrix3<T> {
         (T::one() - half * math::cos(half) / math::sin(half)) / theta2
     };
     Matrix3::identity() - k * T::lit(0.5) + k * k * c
+}
+
+impl Se3<f32> {
+    /// The identity transform as a constant (for `const fn` constructors).
+    pub const IDENTITY: Self = Self {
+        rot: So3::IDENTITY,
+        trans: Vector3::new(0.0, 0.0, 0.0),
+    };
 }
 
 impl<T: Real> Se3<T> {

@@ -48,4 +48,5 @@ pub mod pgm;
 pub mod preset;
 pub mod pyramid;
 pub mod rng;
+pub mod tracking;
 pub mod workload;
