@@ -150,12 +150,21 @@ macro_rules! define_preset {
             /// An image pyramid of the preset's largest size.
             pub type Pyramid = crate::pyramid::Pyramid<PYRAMID_BYTES>;
 
+            /// The stereo tracker sized by this preset.
+            pub type Tracker =
+                crate::tracking::Tracker<MAX_FEATURES, MAX_MAP_POINTS, WINDOW_KEYFRAMES>;
+
             /// The state's parts and their sizes.
             pub const COMPONENTS: &[Component] = &[
                 Component { name: "pyramid (left)", bytes: core::mem::size_of::<Pyramid>() },
                 Component { name: "pyramid (right)", bytes: core::mem::size_of::<Pyramid>() },
                 Component { name: "model arena", bytes: MODEL_ARENA_BYTES },
                 Component { name: "costmap grid", bytes: COSTMAP_WIDTH * COSTMAP_HEIGHT },
+                Component { name: Tracker::MEMORY[0].0, bytes: Tracker::MEMORY[0].1 },
+                Component { name: Tracker::MEMORY[1].0, bytes: Tracker::MEMORY[1].1 },
+                Component { name: Tracker::MEMORY[2].0, bytes: Tracker::MEMORY[2].1 },
+                Component { name: Tracker::MEMORY[3].0, bytes: Tracker::MEMORY[3].1 },
+                Component { name: Tracker::MEMORY[4].0, bytes: Tracker::MEMORY[4].1 },
             ];
             /// Sum of [`COMPONENTS`], bytes.
             pub const STATE_BYTES: usize = total_bytes(COMPONENTS);

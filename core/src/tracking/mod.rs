@@ -329,7 +329,6 @@ pub struct Tracker<const F: usize, const M: usize, const W: usize> {
     stats: Stats,
 }
 
-/// A pose-optimisation observation's world point for feature `i` of frame with match table.
 #[inline]
 fn q_of(cost: u8, use_cost: bool) -> f32 {
     if use_cost {
@@ -340,6 +339,27 @@ fn q_of(cost: u8, use_cost: bool) -> f32 {
 }
 
 impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
+    /// `size_of` of the tracker's parts, for the preset's memory audit: map points, keyframe
+    /// window, current frame, frame report, and the rest (match tables, optimiser scratch, the
+    /// last frame's points).
+    pub const MEMORY: [(&'static str, usize); 5] = {
+        let map = core::mem::size_of::<MapPoints<M>>();
+        let window = core::mem::size_of::<Window<F, W>>();
+        let frame = core::mem::size_of::<Frame<F>>();
+        let report = core::mem::size_of::<FrameReport<F>>();
+        let total = core::mem::size_of::<Self>();
+        [
+            ("tracker: map points", map),
+            ("tracker: keyframe window", window),
+            ("tracker: frame features", frame),
+            ("tracker: frame report", report),
+            (
+                "tracker: match tables, scratch, last frame",
+                total - map - window - frame - report,
+            ),
+        ]
+    };
+
     /// A tracker for `cam` (rectified, level-0 intrinsics of the images it will get).
     pub fn new(cam: StereoCamera<f32>, config: Config) -> Result<Self, ConfigError> {
         let mut t = Self::empty(cam);
