@@ -149,11 +149,30 @@ macro_rules! define_preset {
             pub type Plane = crate::image::Plane<PIXELS>;
             /// An image pyramid of the preset's largest size.
             pub type Pyramid = crate::pyramid::Pyramid<PYRAMID_BYTES>;
+            /// Candidate corners the ORB extractor holds per level: 4 per selected corner
+            /// (1 + `RESERVE_PER_SELECTED`) of a budget that is at most the feature budget plus
+            /// 2 per default cell (the minimum of one and the ceiling) at level 0, so the default
+            /// configuration never drops one.
+            pub const ORB_CANDIDATES: usize = (1 + crate::orb::RESERVE_PER_SELECTED)
+                * (MAX_FEATURES + 2 * div_ceil(WIDTH, crate::orb::CELL_PX) * div_ceil(HEIGHT, crate::orb::CELL_PX));
+            /// One image's ORB features at the preset's budget.
+            pub type Features = crate::orb::Features<MAX_FEATURES>;
+            /// The ORB extractor's working memory for the preset's largest image.
+            pub type OrbScratch = crate::orb::OrbScratch<PIXELS, WIDTH, ORB_CANDIDATES>;
+            /// Stereo results for one left feature set.
+            pub type StereoMatches = crate::stereo::StereoMatches<MAX_FEATURES>;
+            /// The stereo matcher's working memory.
+            pub type StereoScratch = crate::stereo::StereoScratch<MAX_FEATURES>;
 
             /// The state's parts and their sizes.
             pub const COMPONENTS: &[Component] = &[
                 Component { name: "pyramid (left)", bytes: core::mem::size_of::<Pyramid>() },
                 Component { name: "pyramid (right)", bytes: core::mem::size_of::<Pyramid>() },
+                Component { name: "ORB features (left)", bytes: core::mem::size_of::<Features>() },
+                Component { name: "ORB features (right)", bytes: core::mem::size_of::<Features>() },
+                Component { name: "ORB scratch", bytes: core::mem::size_of::<OrbScratch>() },
+                Component { name: "stereo matches", bytes: core::mem::size_of::<StereoMatches>() },
+                Component { name: "stereo scratch", bytes: core::mem::size_of::<StereoScratch>() },
                 Component { name: "model arena", bytes: MODEL_ARENA_BYTES },
                 Component { name: "costmap grid", bytes: COSTMAP_WIDTH * COSTMAP_HEIGHT },
             ];

@@ -1,0 +1,489 @@
+//! Steered BRIEF (rBRIEF): 256 intensity comparisons on a Gaussian-blurred level, with the
+//! learned 31×31 sampling pattern of the ORB paper (Rublee et al., ICCV 2011; the same 256 point
+//! pairs OpenCV and ORB-SLAM ship), rotated by the keypoint's orientation.
+//!
+//! Blur: a separable 7×7 Gaussian with σ = 2 (ORB-SLAM2's `GaussianBlur(7×7, 2, 2)`) in integer
+//! arithmetic: the taps are the Gaussian rounded to a sum of 256 ([`BLUR_TAPS`]), the two passes
+//! accumulate exactly in `u32` and the result is rounded half up from 16 fractional bits; borders
+//! reflect without repeating the edge pixel (OpenCV's `BORDER_REFLECT_101`). Bit-identical on
+//! every target.
+//!
+//! Steering: the pattern is rotated by the keypoint angle with `round(x cos θ − y sin θ)`,
+//! `round(x sin θ + y cos θ)` (half away from zero), as ORB-SLAM2 does; the rotated offsets stay
+//! within [`PATTERN_RADIUS`] px of the keypoint, which [`super::EDGE_THRESHOLD`] guarantees to be
+//! inside the level.
+
+use super::Descriptor;
+use crate::image::ImageView;
+
+/// Largest |offset| of a rotated pattern point: `ceil(13·√2)` px (the pattern spans ±13).
+pub const PATTERN_RADIUS: usize = 19;
+
+/// The 7-tap Gaussian, σ = 2: `exp(−i²/8)` normalised, ×256, rounded; the centre takes the
+/// rounding remainder so the taps sum to exactly 256 (17.94, 33.56, 48.81, 55.3 → 18, 34, 49, 54).
+pub const BLUR_TAPS: [u32; 7] = [18, 34, 49, 54, 49, 34, 18];
+/// Half width of the blur kernel.
+pub const BLUR_RADIUS: usize = 3;
+
+/// Reflect-101 index for `i` in `-(BLUR_RADIUS)..n + BLUR_RADIUS` (requires `n > BLUR_RADIUS`).
+#[inline]
+fn reflect(i: isize, n: usize) -> usize {
+    let n = n as isize;
+    let r = if i < 0 {
+        -i
+    } else if i >= n {
+        2 * n - 2 - i
+    } else {
+        i
+    };
+    r.clamp(0, n - 1) as usize
+}
+
+/// Blurs `src` into the packed buffer `dst` (`src.width() × src.height()` bytes) with the 7×7,
+/// σ = 2 integer Gaussian. `tmp` holds a ring of 7 rows of horizontal sums (≥ 7 × width
+/// entries; a sum is at most 255 × 256, so `u16` holds it exactly).
+///
+/// Returns `false` (and writes nothing) when the buffers are too small or the image is narrower
+/// or shorter than 4 px.
+pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
+    let (w, h) = (src.width(), src.height());
+    if w <= BLUR_RADIUS || h <= BLUR_RADIUS || dst.len() < w * h || tmp.len() < w * 7 {
+        return false;
+    }
+    let t = BLUR_TAPS;
+    // Horizontal pass of one source row into `out` (sums of u8 × taps, ≤ 255·256).
+    let hpass = |y: usize, out: &mut [u16]| {
+        let row = src.row(y);
+        // Border columns with reflection.
+        for x in (0..BLUR_RADIUS.min(w)).chain(w.saturating_sub(BLUR_RADIUS)..w) {
+            let mut s = 0u32;
+            for (k, tap) in t.iter().enumerate() {
+                let xi = reflect(x as isize + k as isize - BLUR_RADIUS as isize, w);
+                s += u32::from(row[xi]) * tap;
+            }
+            out[x] = s as u16;
+        }
+        // Interior: symmetric taps.
+        for x in BLUR_RADIUS..w - BLUR_RADIUS {
+            let a = &row[x - 3..x + 4];
+            out[x] = (t[0] * (u32::from(a[0]) + u32::from(a[6]))
+                + t[1] * (u32::from(a[1]) + u32::from(a[5]))
+                + t[2] * (u32::from(a[2]) + u32::from(a[4]))
+                + t[3] * u32::from(a[3])) as u16;
+        }
+    };
+    // Ring of 7 horizontally filtered rows: slot (y mod 7) holds row y.
+    let (ring, _) = tmp.split_at_mut(w * 7);
+    let mut loaded: [isize; 7] = [-1; 7];
+    for y in 0..h {
+        for k in 0..7 {
+            let sy = reflect(y as isize + k as isize - BLUR_RADIUS as isize, h);
+            let slot = sy % 7;
+            if loaded[slot] != sy as isize {
+                hpass(sy, &mut ring[slot * w..(slot + 1) * w]);
+                loaded[slot] = sy as isize;
+            }
+        }
+        let r = |k: usize| {
+            let sy = reflect(y as isize + k as isize - BLUR_RADIUS as isize, h);
+            let slot = sy % 7;
+            &ring[slot * w..(slot + 1) * w]
+        };
+        let (r0, r1, r2, r3, r4, r5, r6) = (r(0), r(1), r(2), r(3), r(4), r(5), r(6));
+        let out = &mut dst[y * w..(y + 1) * w];
+        for x in 0..w {
+            let v = |r: &[u16]| u32::from(r[x]);
+            let s = t[0] * (v(r0) + v(r6))
+                + t[1] * (v(r1) + v(r5))
+                + t[2] * (v(r2) + v(r4))
+                + t[3] * v(r3);
+            out[x] = ((s + (1 << 15)) >> 16) as u8;
+        }
+    }
+    true
+}
+
+/// The learned pattern: per bit, `[x_a, y_a, x_b, y_b]`; bit `i` is set when the (blurred)
+/// intensity at `a` is lower than at `b`.
+pub const PATTERN: [[i8; 4]; 256] = [
+    [8, -3, 9, 5],
+    [4, 2, 7, -12],
+    [-11, 9, -8, 2],
+    [7, -12, 12, -13],
+    [2, -13, 2, 12],
+    [1, -7, 1, 6],
+    [-2, -10, -2, -4],
+    [-13, -13, -11, -8],
+    [-13, -3, -12, -9],
+    [10, 4, 11, 9],
+    [-13, -8, -8, -9],
+    [-11, 7, -9, 12],
+    [7, 7, 12, 6],
+    [-4, -5, -3, 0],
+    [-13, 2, -12, -3],
+    [-9, 0, -7, 5],
+    [12, -6, 12, -1],
+    [-3, 6, -2, 12],
+    [-6, -13, -4, -8],
+    [11, -13, 12, -8],
+    [4, 7, 5, 1],
+    [5, -3, 10, -3],
+    [3, -7, 6, 12],
+    [-8, -7, -6, -2],
+    [-2, 11, -1, -10],
+    [-13, 12, -8, 10],
+    [-7, 3, -5, -3],
+    [-4, 2, -3, 7],
+    [-10, -12, -6, 11],
+    [5, -12, 6, -7],
+    [5, -6, 7, -1],
+    [1, 0, 4, -5],
+    [9, 11, 11, -13],
+    [4, 7, 4, 12],
+    [2, -1, 4, 4],
+    [-4, -12, -2, 7],
+    [-8, -5, -7, -10],
+    [4, 11, 9, 12],
+    [0, -8, 1, -13],
+    [-13, -2, -8, 2],
+    [-3, -2, -2, 3],
+    [-6, 9, -4, -9],
+    [8, 12, 10, 7],
+    [0, 9, 1, 3],
+    [7, -5, 11, -10],
+    [-13, -6, -11, 0],
+    [10, 7, 12, 1],
+    [-6, -3, -6, 12],
+    [10, -9, 12, -4],
+    [-13, 8, -8, -12],
+    [-13, 0, -8, -4],
+    [3, 3, 7, 8],
+    [5, 7, 10, -7],
+    [-1, 7, 1, -12],
+    [3, -10, 5, 6],
+    [2, -4, 3, -10],
+    [-13, 0, -13, 5],
+    [-13, -7, -12, 12],
+    [-13, 3, -11, 8],
+    [-7, 12, -4, 7],
+    [6, -10, 12, 8],
+    [-9, -1, -7, -6],
+    [-2, -5, 0, 12],
+    [-12, 5, -7, 5],
+    [3, -10, 8, -13],
+    [-7, -7, -4, 5],
+    [-3, -2, -1, -7],
+    [2, 9, 5, -11],
+    [-11, -13, -5, -13],
+    [-1, 6, 0, -1],
+    [5, -3, 5, 2],
+    [-4, -13, -4, 12],
+    [-9, -6, -9, 6],
+    [-12, -10, -8, -4],
+    [10, 2, 12, -3],
+    [7, 12, 12, 12],
+    [-7, -13, -6, 5],
+    [-4, 9, -3, 4],
+    [7, -1, 12, 2],
+    [-7, 6, -5, 1],
+    [-13, 11, -12, 5],
+    [-3, 7, -2, -6],
+    [7, -8, 12, -7],
+    [-13, -7, -11, -12],
+    [1, -3, 12, 12],
+    [2, -6, 3, 0],
+    [-4, 3, -2, -13],
+    [-1, -13, 1, 9],
+    [7, 1, 8, -6],
+    [1, -1, 3, 12],
+    [9, 1, 12, 6],
+    [-1, -9, -1, 3],
+    [-13, -13, -10, 5],
+    [7, 7, 10, 12],
+    [12, -5, 12, 9],
+    [6, 3, 7, 11],
+    [5, -13, 6, 10],
+    [2, -12, 2, 3],
+    [3, 8, 4, -6],
+    [2, 6, 12, -13],
+    [9, -12, 10, 3],
+    [-8, 4, -7, 9],
+    [-11, 12, -4, -6],
+    [1, 12, 2, -8],
+    [6, -9, 7, -4],
+    [2, 3, 3, -2],
+    [6, 3, 11, 0],
+    [3, -3, 8, -8],
+    [7, 8, 9, 3],
+    [-11, -5, -6, -4],
+    [-10, 11, -5, 10],
+    [-5, -8, -3, 12],
+    [-10, 5, -9, 0],
+    [8, -1, 12, -6],
+    [4, -6, 6, -11],
+    [-10, 12, -8, 7],
+    [4, -2, 6, 7],
+    [-2, 0, -2, 12],
+    [-5, -8, -5, 2],
+    [7, -6, 10, 12],
+    [-9, -13, -8, -8],
+    [-5, -13, -5, -2],
+    [8, -8, 9, -13],
+    [-9, -11, -9, 0],
+    [1, -8, 1, -2],
+    [7, -4, 9, 1],
+    [-2, 1, -1, -4],
+    [11, -6, 12, -11],
+    [-12, -9, -6, 4],
+    [3, 7, 7, 12],
+    [5, 5, 10, 8],
+    [0, -4, 2, 8],
+    [-9, 12, -5, -13],
+    [0, 7, 2, 12],
+    [-1, 2, 1, 7],
+    [5, 11, 7, -9],
+    [3, 5, 6, -8],
+    [-13, -4, -8, 9],
+    [-5, 9, -3, -3],
+    [-4, -7, -3, -12],
+    [6, 5, 8, 0],
+    [-7, 6, -6, 12],
+    [-13, 6, -5, -2],
+    [1, -10, 3, 10],
+    [4, 1, 8, -4],
+    [-2, -2, 2, -13],
+    [2, -12, 12, 12],
+    [-2, -13, 0, -6],
+    [4, 1, 9, 3],
+    [-6, -10, -3, -5],
+    [-3, -13, -1, 1],
+    [7, 5, 12, -11],
+    [4, -2, 5, -7],
+    [-13, 9, -9, -5],
+    [7, 1, 8, 6],
+    [7, -8, 7, 6],
+    [-7, -4, -7, 1],
+    [-8, 11, -7, -8],
+    [-13, 6, -12, -8],
+    [2, 4, 3, 9],
+    [10, -5, 12, 3],
+    [-6, -5, -6, 7],
+    [8, -3, 9, -8],
+    [2, -12, 2, 8],
+    [-11, -2, -10, 3],
+    [-12, -13, -7, -9],
+    [-11, 0, -10, -5],
+    [5, -3, 11, 8],
+    [-2, -13, -1, 12],
+    [-1, -8, 0, 9],
+    [-13, -11, -12, -5],
+    [-10, -2, -10, 11],
+    [-3, 9, -2, -13],
+    [2, -3, 3, 2],
+    [-9, -13, -4, 0],
+    [-4, 6, -3, -10],
+    [-4, 12, -2, -7],
+    [-6, -11, -4, 9],
+    [6, -3, 6, 11],
+    [-13, 11, -5, 5],
+    [11, 11, 12, 6],
+    [7, -5, 12, -2],
+    [-1, 12, 0, 7],
+    [-4, -8, -3, -2],
+    [-7, 1, -6, 7],
+    [-13, -12, -8, -13],
+    [-7, -2, -6, -8],
+    [-8, 5, -6, -9],
+    [-5, -1, -4, 5],
+    [-13, 7, -8, 10],
+    [1, 5, 5, -13],
+    [1, 0, 10, -13],
+    [9, 12, 10, -1],
+    [5, -8, 10, -9],
+    [-1, 11, 1, -13],
+    [-9, -3, -6, 2],
+    [-1, -10, 1, 12],
+    [-13, 1, -8, -10],
+    [8, -11, 10, -6],
+    [2, -13, 3, -6],
+    [7, -13, 12, -9],
+    [-10, -10, -5, -7],
+    [-10, -8, -8, -13],
+    [4, -6, 8, 5],
+    [3, 12, 8, -13],
+    [-4, 2, -3, -3],
+    [5, -13, 10, -12],
+    [4, -13, 5, -1],
+    [-9, 9, -4, 3],
+    [0, 3, 3, -9],
+    [-12, 1, -6, 1],
+    [3, 2, 4, -8],
+    [-10, -10, -10, 9],
+    [8, -13, 12, 12],
+    [-8, -12, -6, -5],
+    [2, 2, 3, 7],
+    [10, 6, 11, -8],
+    [6, 8, 8, -12],
+    [-7, 10, -6, 5],
+    [-3, -9, -3, 9],
+    [-1, -13, -1, 5],
+    [-3, -7, -3, 4],
+    [-8, -2, -8, 3],
+    [4, 2, 12, 12],
+    [2, -5, 3, 11],
+    [6, -9, 11, -13],
+    [3, -1, 7, 12],
+    [11, -1, 12, 4],
+    [-3, 0, -3, 6],
+    [4, -11, 4, 12],
+    [2, -4, 2, 1],
+    [-10, -6, -8, 1],
+    [-13, 7, -11, 1],
+    [-13, 12, -11, -13],
+    [6, 0, 11, -13],
+    [0, -1, 1, 4],
+    [-13, 3, -9, -2],
+    [-9, 8, -6, -3],
+    [-13, -6, -8, -2],
+    [5, -9, 8, 10],
+    [2, 7, 3, -9],
+    [-1, -6, -1, -1],
+    [9, 5, 11, -2],
+    [11, -3, 12, -8],
+    [3, 0, 3, 5],
+    [-1, 4, 0, 10],
+    [3, -6, 4, 5],
+    [-13, 0, -10, 5],
+    [5, 8, 12, 11],
+    [8, 9, 9, -6],
+    [7, -4, 8, -12],
+    [-10, 4, -10, 9],
+    [7, 3, 12, 4],
+    [9, -7, 10, -2],
+    [7, 0, 12, -2],
+    [-1, -6, 0, -11],
+];
+
+/// The pattern rotated by one angle: offsets as `(dx, dy)` pairs, bit order as [`PATTERN`].
+#[derive(Clone, Copy)]
+pub struct RotatedPattern {
+    /// `[dx_a, dy_a, dx_b, dy_b]` per bit.
+    pub offsets: [[i8; 4]; 256],
+}
+
+impl RotatedPattern {
+    /// The pattern rotated by `angle_deg` (degrees, counter-clockwise in image coordinates).
+    pub fn new(angle_deg: f32) -> Self {
+        let a = angle_deg * (crate::math::PI_F32 / 180.0);
+        let (s, c) = (crate::math::sin(a), crate::math::cos(a));
+        let mut offsets = [[0i8; 4]; 256];
+        for (o, p) in offsets.iter_mut().zip(PATTERN.iter()) {
+            for k in 0..2 {
+                let (x, y) = (f32::from(p[2 * k]), f32::from(p[2 * k + 1]));
+                let rx = crate::math::round_to_i32(x * c - y * s);
+                let ry = crate::math::round_to_i32(x * s + y * c);
+                // |rx|, |ry| ≤ 19 by construction (|x|, |y| ≤ 13).
+                o[2 * k] = rx.clamp(-(PATTERN_RADIUS as i32), PATTERN_RADIUS as i32) as i8;
+                o[2 * k + 1] = ry.clamp(-(PATTERN_RADIUS as i32), PATTERN_RADIUS as i32) as i8;
+            }
+        }
+        Self { offsets }
+    }
+}
+
+/// The descriptor of the keypoint at integer level coordinates (`x`, `y`) on the blurred level
+/// `blurred` (packed, `width` px per row). The caller guarantees that (`x`, `y`) is at least
+/// [`PATTERN_RADIUS`] px inside the level; out-of-range samples read as 0 instead of panicking.
+pub fn describe(
+    blurred: &[u8],
+    width: usize,
+    x: usize,
+    y: usize,
+    rot: &RotatedPattern,
+) -> Descriptor {
+    let mut d = [0u8; 32];
+    let centre = (y * width + x) as isize;
+    let w = width as isize;
+    let px = |dx: i8, dy: i8| -> u8 {
+        let i = centre + isize::from(dy) * w + isize::from(dx);
+        if i < 0 {
+            0
+        } else {
+            blurred.get(i as usize).copied().unwrap_or(0)
+        }
+    };
+    for (byte, chunk) in d.iter_mut().zip(rot.offsets.chunks_exact(8)) {
+        let mut v = 0u8;
+        for (bit, o) in chunk.iter().enumerate() {
+            if px(o[0], o[1]) < px(o[2], o[3]) {
+                v |= 1 << bit;
+            }
+        }
+        *byte = v;
+    }
+    d
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pattern_spans_31x31() {
+        let (mut lo, mut hi) = (0i8, 0i8);
+        for p in PATTERN.iter() {
+            for &v in p {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+        assert_eq!((lo, hi), (-13, 12));
+        assert_eq!(PATTERN[0], [8, -3, 9, 5]);
+        assert_eq!(PATTERN[255], [-1, -6, 0, -11]);
+        assert_eq!(BLUR_TAPS.iter().sum::<u32>(), 256);
+    }
+
+    #[test]
+    fn rotation_by_zero_is_identity_and_by_90_swaps() {
+        let r0 = RotatedPattern::new(0.0);
+        assert_eq!(r0.offsets, PATTERN);
+        let r90 = RotatedPattern::new(90.0);
+        for (o, p) in r90.offsets.iter().zip(PATTERN.iter()) {
+            assert_eq!([o[0], o[1]], [-p[1], p[0]]);
+        }
+    }
+
+    #[test]
+    fn blur_keeps_constant_and_matches_direct_2d_sum() {
+        let (w, h) = (23usize, 17usize);
+        let mut src = [0u8; 23 * 17];
+        let mut rng = crate::rng::Rng::new(7);
+        for v in src.iter_mut() {
+            *v = (rng.next_u32() >> 24) as u8;
+        }
+        let img = ImageView::packed(&src, w, h).unwrap();
+        let mut dst = [0u8; 23 * 17];
+        let mut tmp = [0u16; 23 * 7];
+        assert!(blur_7x7(&img, &mut dst, &mut tmp));
+        for y in 0..h {
+            for x in 0..w {
+                let mut s = 0u32;
+                for (j, ty) in BLUR_TAPS.iter().enumerate() {
+                    for (i, tx) in BLUR_TAPS.iter().enumerate() {
+                        let sy = reflect(y as isize + j as isize - 3, h);
+                        let sx = reflect(x as isize + i as isize - 3, w);
+                        s += u32::from(src[sy * w + sx]) * tx * ty;
+                    }
+                }
+                assert_eq!(dst[y * w + x], ((s + (1 << 15)) >> 16) as u8, "({x},{y})");
+            }
+        }
+        let flat = [77u8; 23 * 17];
+        assert!(blur_7x7(
+            &ImageView::packed(&flat, w, h).unwrap(),
+            &mut dst,
+            &mut tmp
+        ));
+        assert!(dst.iter().all(|&v| v == 77));
+    }
+}

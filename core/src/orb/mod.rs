@@ -1,0 +1,688 @@
+//! ORB extraction (ORB-SLAM2 conventions, IV-SLAM's costmap-guided grid; DESIGN.md §6).
+//!
+//! Per pyramid level: FAST-9 with non-maximum suppression on a grid of ~[`CELL_PX`] px cells
+//! (threshold [`FAST_THRESHOLD`], retried at [`FAST_MIN_THRESHOLD`] in a cell that yields
+//! nothing), a geometric per-level budget, a per-cell budget and best-per-cell selection, the
+//! intensity-centroid orientation ([`orientation`]) and 256-bit steered BRIEF on the 7×7 σ = 2
+//! blurred level ([`brief`]).
+//!
+//! **Costmap guidance** (optional): with quality `q = (1 − c)/(1 + c)` a cell's budget is
+//! `max(1, ceil(N_level · q̄_cell / Σ q̄))` (q̄ of the cell's mean cost) and every FAST response
+//! is multiplied by `q` of the cost sampled at the corner before ranking. Without a costmap every
+//! cell weighs 1 (plain grid extraction).
+//!
+//! **Selection within a level**: each cell's corners are ranked by (response ↓, y, x); the first
+//! `n_cell` are *selected*, the next [`RESERVE_PER_SELECTED`]`·n_cell` are kept in reserve. The
+//! level keeps its budget's worth by (selected first, response ↓, y, x): the weakest selected
+//! corners go when the cells' minimum of one overshoots the budget, reserve corners fill in
+//! when cells run dry. A level that still falls short passes the remainder to the next level.
+//!
+//! **Invariants**: keypoints lie at least [`EDGE_THRESHOLD`] px inside their level, so the
+//! orientation disc and the rotated pattern never leave the image; coordinates are reported at
+//! level 0 (`x_level · s^level`). Output order: by level, then (response ↓, y, x). Integer
+//! arithmetic except the per-keypoint angle, rotation and costmap weights (libm, `f32`): the
+//! result is bit-identical on every target.
+//!
+//! **Capacity**: [`Features<N>`] holds at most `N` features (`Config::max_features ≤ N`, checked);
+//! [`OrbScratch`] holds one blurred level of the largest image and `CANDS` candidates per level;
+//! candidates beyond that are dropped in raster-cell order and counted
+//! ([`Stats::candidates_dropped`]). Levels narrower than `2·EDGE_THRESHOLD + 1` px are skipped
+//! and counted.
+
+pub mod brief;
+pub mod fast;
+pub mod orientation;
+
+use crate::costmap::{quality, CostmapView};
+use crate::image::ImageView;
+use crate::pyramid::{Pyramid, MAX_LEVELS};
+
+/// A 256-bit binary descriptor (bit `i` of the pattern in bit `i % 8` of byte `i / 8`).
+pub type Descriptor = [u8; 32];
+
+/// Keypoints stay this far inside their level, px (ORB-SLAM2's `EDGE_THRESHOLD`).
+pub const EDGE_THRESHOLD: usize = 19;
+/// FAST threshold tried first (ORB-SLAM2's `iniThFAST`).
+pub const FAST_THRESHOLD: u8 = 20;
+/// FAST threshold retried in a cell where the first yields nothing (ORB-SLAM2's `minThFAST`).
+pub const FAST_MIN_THRESHOLD: u8 = 7;
+/// Nominal grid cell side, px (ORB-SLAM2 uses 30; cells are stretched to tile the level).
+pub const CELL_PX: usize = 30;
+/// Smallest allowed nominal cell side, px.
+pub const MIN_CELL_PX: usize = 8;
+/// Largest allowed nominal cell side, px (bounds the per-cell buffers).
+pub const MAX_CELL_PX: usize = 32;
+/// Largest actual cell side: `ceil(w / floor(w / c)) ≤ 2c − 1`.
+const MAX_CELL_SPAN: usize = 2 * MAX_CELL_PX - 1;
+/// Per-cell score buffer: the cell plus a one-pixel ring for non-maximum suppression.
+const SCORE_BUF: usize = (MAX_CELL_SPAN + 2) * (MAX_CELL_SPAN + 2);
+/// Corners that survive strict 3×3 suppression in one cell: at most one per 2×2 block.
+const CELL_CANDIDATES: usize = MAX_CELL_SPAN.div_ceil(2) * MAX_CELL_SPAN.div_ceil(2);
+/// Reserve corners a cell keeps per selected one (to refill a level whose cells ran dry).
+pub const RESERVE_PER_SELECTED: usize = 3;
+/// Smallest level-0 side the extractor accepts, px: one pixel inside the edge border.
+pub const MIN_IMAGE_SIDE: usize = 2 * EDGE_THRESHOLD + 1;
+
+/// One ORB keypoint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Keypoint {
+    /// Column at level 0, px.
+    pub x: f32,
+    /// Row at level 0, px.
+    pub y: f32,
+    /// Pyramid level it was detected at.
+    pub level: u8,
+    /// Orientation, degrees in `[0, 360)`.
+    pub angle_deg: f32,
+    /// FAST score × costmap quality (1 without a costmap).
+    pub response: f32,
+}
+
+impl Keypoint {
+    /// An all-zero keypoint (storage filler).
+    pub const ZERO: Self = Self {
+        x: 0.0,
+        y: 0.0,
+        level: 0,
+        angle_deg: 0.0,
+        response: 0.0,
+    };
+}
+
+/// A fixed-capacity set of keypoints and their descriptors (index `i` of both belong together).
+#[derive(Clone)]
+pub struct Features<const N: usize> {
+    keypoints: [Keypoint; N],
+    descriptors: [Descriptor; N],
+    len: usize,
+}
+
+impl<const N: usize> Default for Features<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const N: usize> Features<N> {
+    /// Capacity.
+    pub const CAPACITY: usize = N;
+
+    /// An empty set (a `const fn`, for statics).
+    pub const fn new() -> Self {
+        Self {
+            keypoints: [Keypoint::ZERO; N],
+            descriptors: [[0; 32]; N],
+            len: 0,
+        }
+    }
+    /// Number of features.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    /// Removes all features.
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+    /// The keypoints.
+    pub fn keypoints(&self) -> &[Keypoint] {
+        &self.keypoints[..self.len]
+    }
+    /// The descriptors (same order as [`Features::keypoints`]).
+    pub fn descriptors(&self) -> &[Descriptor] {
+        &self.descriptors[..self.len]
+    }
+    /// Feature `i`, if present.
+    pub fn get(&self, i: usize) -> Option<(&Keypoint, &Descriptor)> {
+        if i < self.len {
+            Some((&self.keypoints[i], &self.descriptors[i]))
+        } else {
+            None
+        }
+    }
+    /// Appends a feature; hands it back when full.
+    pub fn push(&mut self, kp: Keypoint, desc: Descriptor) -> Result<(), (Keypoint, Descriptor)> {
+        if self.len >= N {
+            return Err((kp, desc));
+        }
+        self.keypoints[self.len] = kp;
+        self.descriptors[self.len] = desc;
+        self.len += 1;
+        Ok(())
+    }
+    /// Feeds every feature (coordinates, level, angle, response, descriptor) to a digest.
+    pub fn digest_into(&self, d: &mut crate::digest::Digest) {
+        d.u32(self.len as u32);
+        for (k, desc) in self.keypoints().iter().zip(self.descriptors()) {
+            d.f32(k.x)
+                .f32(k.y)
+                .u8(k.level)
+                .f32(k.angle_deg)
+                .f32(k.response);
+            d.bytes(desc);
+        }
+    }
+}
+
+/// Extraction settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Config {
+    /// Features wanted over all levels (≤ the feature set's capacity).
+    pub max_features: usize,
+    /// FAST threshold tried first ([`FAST_THRESHOLD`]).
+    pub fast_threshold: u8,
+    /// FAST threshold retried in empty cells ([`FAST_MIN_THRESHOLD`]; 0 disables the retry).
+    pub fast_min_threshold: u8,
+    /// Nominal cell side, px ([`CELL_PX`], within [`MIN_CELL_PX`]..=[`MAX_CELL_PX`]).
+    pub cell_px: usize,
+}
+
+impl Config {
+    /// ORB-SLAM2 defaults for `max_features` features.
+    pub const fn new(max_features: usize) -> Self {
+        Self {
+            max_features,
+            fast_threshold: FAST_THRESHOLD,
+            fast_min_threshold: FAST_MIN_THRESHOLD,
+            cell_px: CELL_PX,
+        }
+    }
+
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<(), OrbError> {
+        if self.max_features == 0 {
+            return Err(OrbError::BadConfig("max_features must be at least 1"));
+        }
+        if self.fast_threshold == 0 || self.fast_threshold > 254 {
+            return Err(OrbError::BadConfig("fast_threshold must be in 1..=254"));
+        }
+        if self.fast_min_threshold > self.fast_threshold {
+            return Err(OrbError::BadConfig(
+                "fast_min_threshold must not exceed fast_threshold",
+            ));
+        }
+        if !(MIN_CELL_PX..=MAX_CELL_PX).contains(&self.cell_px) {
+            return Err(OrbError::BadConfig("cell_px must be in 8..=32"));
+        }
+        Ok(())
+    }
+}
+
+/// Per-level counters.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LevelStats {
+    /// Features this level was to deliver (its share plus what earlier levels left).
+    pub budget: u32,
+    /// Grid cells.
+    pub cells: u32,
+    /// Cells that needed the lower FAST threshold.
+    pub fallback_cells: u32,
+    /// Corners that survived non-maximum suppression.
+    pub corners: u32,
+    /// Features kept.
+    pub kept: u32,
+}
+
+/// What an extraction did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Stats {
+    /// Per level.
+    pub levels: [LevelStats; MAX_LEVELS],
+    /// Features delivered.
+    pub features: u32,
+    /// Candidates dropped because the scratch candidate buffer was full.
+    pub candidates_dropped: u32,
+    /// Levels too small to hold a keypoint.
+    pub levels_skipped: u32,
+    /// Whether a costmap guided the extraction.
+    pub guided: bool,
+}
+
+/// Why extraction failed (the feature set is left empty).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OrbError {
+    /// The pyramid has no levels.
+    EmptyPyramid,
+    /// Level 0 is smaller than [`MIN_IMAGE_SIDE`] in some direction.
+    ImageTooSmall {
+        /// Width, px.
+        width: usize,
+        /// Height, px.
+        height: usize,
+    },
+    /// Level 0 exceeds the scratch buffers (the preset).
+    TooLarge {
+        /// Width, px.
+        width: usize,
+        /// Height, px.
+        height: usize,
+    },
+    /// `max_features` exceeds the feature set's capacity.
+    CapacityTooSmall {
+        /// Features asked for.
+        requested: usize,
+        /// Capacity of the set.
+        capacity: usize,
+    },
+    /// An invalid [`Config`].
+    BadConfig(&'static str),
+}
+
+impl core::fmt::Display for OrbError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            Self::EmptyPyramid => write!(f, "ORB: the pyramid has no levels"),
+            Self::ImageTooSmall { width, height } => write!(
+                f,
+                "ORB: image {width}×{height} is smaller than the {MIN_IMAGE_SIDE} px the patch border needs"
+            ),
+            Self::TooLarge { width, height } => write!(
+                f,
+                "ORB: image {width}×{height} exceeds the extractor's buffers (preset)"
+            ),
+            Self::CapacityTooSmall {
+                requested,
+                capacity,
+            } => write!(
+                f,
+                "ORB: {requested} features asked for, the feature set holds {capacity}"
+            ),
+            Self::BadConfig(why) => write!(f, "ORB config: {why}"),
+        }
+    }
+}
+
+impl core::error::Error for OrbError {}
+
+/// A FAST corner waiting for selection (level coordinates).
+#[derive(Clone, Copy, Debug, Default)]
+struct Candidate {
+    x: u16,
+    y: u16,
+    response: f32,
+    selected: bool,
+}
+
+/// (selected first,) response ↓, then y, x: a total order (positions are unique per level).
+fn by_strength(a: &Candidate, b: &Candidate) -> core::cmp::Ordering {
+    b.selected
+        .cmp(&a.selected)
+        .then(b.response.total_cmp(&a.response))
+        .then(a.y.cmp(&b.y))
+        .then(a.x.cmp(&b.x))
+}
+
+/// Working memory of the extractor: one blurred level of up to `PIXELS` px (rows up to `WIDTH`
+/// px) and `CANDS` candidates per level. Owned by the caller; contents are scratch.
+pub struct OrbScratch<const PIXELS: usize, const WIDTH: usize, const CANDS: usize> {
+    blurred: [u8; PIXELS],
+    blur_rows: [[u16; WIDTH]; 7],
+    scores: [u8; SCORE_BUF],
+    cell: [Candidate; CELL_CANDIDATES],
+    pool: [Candidate; CANDS],
+}
+
+impl<const PIXELS: usize, const WIDTH: usize, const CANDS: usize> Default
+    for OrbScratch<PIXELS, WIDTH, CANDS>
+{
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const PIXELS: usize, const WIDTH: usize, const CANDS: usize> OrbScratch<PIXELS, WIDTH, CANDS> {
+    /// Zeroed scratch (a `const fn`, for statics).
+    pub const fn new() -> Self {
+        const C: Candidate = Candidate {
+            x: 0,
+            y: 0,
+            response: 0.0,
+            selected: false,
+        };
+        Self {
+            blurred: [0; PIXELS],
+            blur_rows: [[0; WIDTH]; 7],
+            scores: [0; SCORE_BUF],
+            cell: [C; CELL_CANDIDATES],
+            pool: [C; CANDS],
+        }
+    }
+}
+
+/// Features per level: `n0 = N (1 − 1/s) / (1 − (1/s)^L)`, each next ×1/s (rounded half away
+/// from zero), the remainder to the last level (ORB-SLAM2's `mnFeaturesPerLevel`).
+pub fn level_budgets(n: usize, levels: usize, scale: f32) -> [usize; MAX_LEVELS] {
+    let mut out = [0usize; MAX_LEVELS];
+    let levels = levels.clamp(1, MAX_LEVELS);
+    let f = 1.0 / scale;
+    let mut f_l = 1.0f32;
+    for _ in 0..levels {
+        f_l *= f;
+    }
+    let mut want = n as f32 * (1.0 - f) / (1.0 - f_l);
+    let mut sum = 0usize;
+    for slot in out.iter_mut().take(levels - 1) {
+        let k = crate::math::round_to_i32(want).max(0) as usize;
+        *slot = k.min(n - sum.min(n));
+        sum += *slot;
+        want *= f;
+    }
+    out[levels - 1] = n.saturating_sub(sum);
+    out
+}
+
+/// The grid of one level: `cols × rows` cells of `cw × ch` px starting at `EDGE_THRESHOLD`.
+#[derive(Clone, Copy, Debug)]
+struct Grid {
+    cols: usize,
+    rows: usize,
+    cw: usize,
+    ch: usize,
+    x_end: usize,
+    y_end: usize,
+}
+
+impl Grid {
+    fn new(w: usize, h: usize, cell_px: usize) -> Option<Self> {
+        let (rw, rh) = (
+            w.checked_sub(2 * EDGE_THRESHOLD)?,
+            h.checked_sub(2 * EDGE_THRESHOLD)?,
+        );
+        if rw == 0 || rh == 0 {
+            return None;
+        }
+        let cols = (rw / cell_px).max(1);
+        let rows = (rh / cell_px).max(1);
+        Some(Self {
+            cols,
+            rows,
+            cw: rw.div_ceil(cols),
+            ch: rh.div_ceil(rows),
+            x_end: w - EDGE_THRESHOLD,
+            y_end: h - EDGE_THRESHOLD,
+        })
+    }
+    /// Pixel rectangle `[x0, x1) × [y0, y1)` of cell (`i`, `j`) at its level (may be empty).
+    fn cell(&self, i: usize, j: usize) -> (usize, usize, usize, usize) {
+        let x0 = (EDGE_THRESHOLD + i * self.cw).min(self.x_end);
+        let y0 = (EDGE_THRESHOLD + j * self.ch).min(self.y_end);
+        (
+            x0,
+            y0,
+            (x0 + self.cw).min(self.x_end),
+            (y0 + self.ch).min(self.y_end),
+        )
+    }
+}
+
+/// Extracts up to `cfg.max_features` ORB features from `pyramid` into `out`, guided by
+/// `costmap` when given (costmap cells in level-0 pixels).
+///
+/// Errors leave `out` empty. A textureless image gives `Ok` with zero features.
+pub fn extract_into<
+    const B: usize,
+    const P: usize,
+    const W: usize,
+    const C: usize,
+    const N: usize,
+>(
+    pyramid: &Pyramid<B>,
+    costmap: Option<&CostmapView<'_>>,
+    cfg: &Config,
+    scratch: &mut OrbScratch<P, W, C>,
+    out: &mut Features<N>,
+) -> Result<Stats, OrbError> {
+    out.clear();
+    cfg.validate()?;
+    if cfg.max_features > N {
+        return Err(OrbError::CapacityTooSmall {
+            requested: cfg.max_features,
+            capacity: N,
+        });
+    }
+    let levels = pyramid.levels();
+    let l0 = pyramid.level(0).ok_or(OrbError::EmptyPyramid)?;
+    let (w0, h0) = (l0.width(), l0.height());
+    if w0 < MIN_IMAGE_SIDE || h0 < MIN_IMAGE_SIDE {
+        return Err(OrbError::ImageTooSmall {
+            width: w0,
+            height: h0,
+        });
+    }
+    if w0 > W || w0.saturating_mul(h0) > P || h0 > usize::from(u16::MAX) {
+        return Err(OrbError::TooLarge {
+            width: w0,
+            height: h0,
+        });
+    }
+    let scales = *pyramid.scales();
+    let mut scale_f = 1.2f32;
+    if levels > 1 {
+        scale_f = scales.scale(1);
+    }
+    let budgets = level_budgets(cfg.max_features, levels, scale_f);
+    let mut stats = Stats {
+        guided: costmap.is_some(),
+        ..Stats::default()
+    };
+    let mut carry = 0usize;
+    for (l, &share) in budgets.iter().enumerate().take(levels) {
+        let Some(img) = pyramid.level(l) else { break };
+        let budget = share + carry;
+        stats.levels[l].budget = budget as u32;
+        let Some(grid) = Grid::new(img.width(), img.height(), cfg.cell_px) else {
+            stats.levels_skipped += 1;
+            carry = budget;
+            continue;
+        };
+        let s = scales.scale(l);
+        let n = detect_level(
+            &img,
+            &grid,
+            s,
+            costmap,
+            cfg,
+            budget,
+            scratch,
+            &mut stats.levels[l],
+            &mut stats.candidates_dropped,
+        );
+        carry = budget - n;
+        stats.levels[l].kept = n as u32;
+        // Blur the level; orientation on the level itself, descriptor on the blurred one.
+        let (lw, lh) = (img.width(), img.height());
+        let blurred_ok = brief::blur_7x7(
+            &img,
+            &mut scratch.blurred[..lw * lh],
+            scratch.blur_rows.as_flattened_mut(),
+        );
+        if !blurred_ok {
+            continue;
+        }
+        for c in scratch.pool[..n].iter() {
+            let (x, y) = (usize::from(c.x), usize::from(c.y));
+            let angle = orientation::ic_angle_deg(&img, x, y);
+            let rot = brief::RotatedPattern::new(angle);
+            let desc = brief::describe(&scratch.blurred[..lw * lh], lw, x, y, &rot);
+            let kp = Keypoint {
+                x: f32::from(c.x) * s,
+                y: f32::from(c.y) * s,
+                level: l as u8,
+                angle_deg: angle,
+                response: c.response,
+            };
+            if out.push(kp, desc).is_err() {
+                break;
+            }
+        }
+    }
+    stats.features = out.len() as u32;
+    Ok(stats)
+}
+
+/// Detects and selects the corners of one level; leaves the kept ones in `scratch.pool[..n]`
+/// ordered by (response ↓, y, x) and returns `n ≤ budget`.
+#[allow(clippy::too_many_arguments)]
+fn detect_level<const P: usize, const W: usize, const C: usize>(
+    img: &ImageView<'_>,
+    grid: &Grid,
+    scale: f32,
+    costmap: Option<&CostmapView<'_>>,
+    cfg: &Config,
+    budget: usize,
+    scratch: &mut OrbScratch<P, W, C>,
+    ls: &mut LevelStats,
+    dropped: &mut u32,
+) -> usize {
+    let ncells = grid.cols * grid.rows;
+    ls.cells = ncells as u32;
+    if budget == 0 {
+        return 0;
+    }
+    // Cell weights: q of the mean cost over the cell's level-0 rectangle.
+    let weight = |i: usize, j: usize| -> f32 {
+        match costmap {
+            None => 1.0,
+            Some(cm) => {
+                let (x0, y0, x1, y1) = grid.cell(i, j);
+                let to0 = |v: usize| crate::math::round_to_i32(v as f32 * scale).max(0) as usize;
+                quality(cm.mean_in_rect(to0(x0), to0(y0), to0(x1), to0(y1)))
+            }
+        }
+    };
+    let mut wsum = 0f32;
+    for j in 0..grid.rows {
+        for i in 0..grid.cols {
+            wsum += weight(i, j);
+        }
+    }
+    let mut pooled = 0usize;
+    for j in 0..grid.rows {
+        for i in 0..grid.cols {
+            let (x0, y0, x1, y1) = grid.cell(i, j);
+            if x1 <= x0 || y1 <= y0 {
+                continue;
+            }
+            let n_cell = if wsum > 0.0 {
+                let share = budget as f32 * weight(i, j) / wsum;
+                (crate::math::ceil(share) as usize).max(1)
+            } else {
+                1
+            };
+            let found = detect_cell(img, (x0, y0, x1, y1), cfg, scratch, ls);
+            if found == 0 {
+                continue;
+            }
+            ls.corners += found as u32;
+            // Costmap weighting of responses, then rank within the cell.
+            if let Some(cm) = costmap {
+                for c in scratch.cell[..found].iter_mut() {
+                    let q = quality(cm.sample(f32::from(c.x) * scale, f32::from(c.y) * scale));
+                    c.response *= q;
+                }
+            }
+            let cell = &mut scratch.cell[..found];
+            cell.sort_unstable_by(by_strength);
+            let keep = found.min(n_cell.saturating_mul(1 + RESERVE_PER_SELECTED));
+            for (k, c) in cell[..keep].iter().enumerate() {
+                if pooled < C {
+                    scratch.pool[pooled] = Candidate {
+                        selected: k < n_cell,
+                        ..*c
+                    };
+                    pooled += 1;
+                } else {
+                    *dropped += 1;
+                }
+            }
+        }
+    }
+    let pool = &mut scratch.pool[..pooled];
+    pool.sort_unstable_by(by_strength);
+    let n = budget.min(pooled);
+    let kept = &mut pool[..n];
+    for c in kept.iter_mut() {
+        c.selected = false;
+    }
+    kept.sort_unstable_by(by_strength);
+    n
+}
+
+/// FAST with suppression in one cell; the corners land in `scratch.cell[..n]` (responses = raw
+/// scores) and `n` is returned. Retries at the lower threshold when the first finds nothing.
+fn detect_cell<const P: usize, const W: usize, const C: usize>(
+    img: &ImageView<'_>,
+    (x0, y0, x1, y1): (usize, usize, usize, usize),
+    cfg: &Config,
+    scratch: &mut OrbScratch<P, W, C>,
+    ls: &mut LevelStats,
+) -> usize {
+    // Scores over the cell plus a one-pixel ring (inside the image: x0 ≥ EDGE_THRESHOLD > 4).
+    let (sx0, sy0) = (x0 - 1, y0 - 1);
+    let (sw, sh) = (x1 - x0 + 2, y1 - y0 + 2);
+    if sw * sh > SCORE_BUF {
+        return 0;
+    }
+    let thresholds = [cfg.fast_threshold, cfg.fast_min_threshold];
+    for (pass, &t) in thresholds.iter().enumerate() {
+        if t == 0 {
+            break;
+        }
+        if pass == 1 {
+            ls.fallback_cells += 1;
+        }
+        for r in 0..sh {
+            fast::score_row(
+                img,
+                sy0 + r,
+                sx0,
+                sx0 + sw,
+                t,
+                &mut scratch.scores[r * sw..(r + 1) * sw],
+            );
+        }
+        let sc = &scratch.scores[..sw * sh];
+        let mut n = 0usize;
+        for yy in 1..sh - 1 {
+            let (up, mid, dn) = (
+                &sc[(yy - 1) * sw..yy * sw],
+                &sc[yy * sw..(yy + 1) * sw],
+                &sc[(yy + 1) * sw..(yy + 2) * sw],
+            );
+            for xx in 1..sw - 1 {
+                let v = mid[xx];
+                if v == 0 {
+                    continue;
+                }
+                if v > mid[xx - 1]
+                    && v > mid[xx + 1]
+                    && v > up[xx - 1]
+                    && v > up[xx]
+                    && v > up[xx + 1]
+                    && v > dn[xx - 1]
+                    && v > dn[xx]
+                    && v > dn[xx + 1]
+                    && n < CELL_CANDIDATES
+                {
+                    scratch.cell[n] = Candidate {
+                        x: (sx0 + xx) as u16,
+                        y: (sy0 + yy) as u16,
+                        response: f32::from(v),
+                        selected: false,
+                    };
+                    n += 1;
+                }
+            }
+        }
+        if n > 0 {
+            return n;
+        }
+    }
+    0
+}
+
+#[cfg(test)]
+mod tests;

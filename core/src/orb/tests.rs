@@ -1,0 +1,201 @@
+use super::*;
+use crate::pyramid::{pyramid_bytes, Pyramid};
+use std::boxed::Box;
+use std::vec;
+use std::vec::Vec;
+
+const W: usize = 320;
+const H: usize = 240;
+type Pyr = Pyramid<{ pyramid_bytes(W, H, 8, 1.2) }>;
+type Scratch = OrbScratch<{ W * H }, W, 4096>;
+
+fn pattern(w: usize, h: usize, seed: u64) -> Vec<u8> {
+    let mut px = vec![0u8; w * h];
+    crate::workload::test_pattern(&mut px, w, h, seed);
+    px
+}
+
+fn extract(
+    px: &[u8],
+    w: usize,
+    h: usize,
+    n: usize,
+    cm: Option<&CostmapView<'_>>,
+) -> (Result<Stats, OrbError>, Box<Features<1000>>) {
+    let mut pyr = Box::new(Pyr::new());
+    let img = ImageView::packed(px, w, h).unwrap();
+    pyr.build(&img, 8, 1.2).unwrap();
+    let mut scratch = Box::new(Scratch::new());
+    let mut f = Box::new(Features::<1000>::new());
+    let r = extract_into(&pyr, cm, &Config::new(n), &mut scratch, &mut f);
+    (r, f)
+}
+
+#[test]
+fn budgets_are_geometric_and_sum_to_n() {
+    let b = level_budgets(1000, 8, 1.2);
+    assert_eq!(b.iter().sum::<usize>(), 1000);
+    // ORB-SLAM2 for 1000 features: 217, 181, 151, 126, 105, 87, 73, remainder 60.
+    assert_eq!(b, [217, 181, 151, 126, 105, 87, 73, 60]);
+    assert_eq!(level_budgets(5, 8, 1.2).iter().sum::<usize>(), 5);
+}
+
+#[test]
+fn textured_image_fills_the_budget_deterministically() {
+    let px = pattern(W, H, 2020);
+    let (r1, f1) = extract(&px, W, H, 500, None);
+    let s = r1.unwrap();
+    assert!(f1.len() >= 450, "{} features, {s:?}", f1.len());
+    assert!(f1.len() <= 500);
+    assert_eq!(s.features as usize, f1.len());
+    let (_, f2) = extract(&px, W, H, 500, None);
+    let (mut d1, mut d2) = (crate::digest::Digest::new(), crate::digest::Digest::new());
+    f1.digest_into(&mut d1);
+    f2.digest_into(&mut d2);
+    assert_eq!(d1.value(), d2.value());
+    // Every keypoint inside its level's border; levels non-decreasing; angles in range.
+    let mut last = 0u8;
+    for k in f1.keypoints() {
+        assert!(k.level >= last);
+        last = k.level;
+        let s = crate::pyramid::scale_factor(k.level as usize, 1.2);
+        let (lx, ly) = (k.x / s, k.y / s);
+        let lw = crate::pyramid::level_dim(W, k.level as usize, 1.2) as f32;
+        let lh = crate::pyramid::level_dim(H, k.level as usize, 1.2) as f32;
+        let e = EDGE_THRESHOLD as f32 - 0.01;
+        assert!(lx >= e && ly >= e && lx < lw - e && ly < lh - e, "{k:?}");
+        assert!((0.0..360.0).contains(&k.angle_deg));
+        assert!(k.response >= 1.0);
+    }
+    // Several levels contribute.
+    assert!(last >= 5, "deepest level {last}");
+}
+
+#[test]
+fn grid_spreads_features_over_the_image() {
+    let px = pattern(W, H, 7);
+    let (_, f) = extract(&px, W, H, 500, None);
+    // Level-0 features: every 3×3 block of the detection region gets some.
+    let mut blocks = [0u32; 9];
+    for k in f.keypoints().iter().filter(|k| k.level == 0) {
+        let bx = ((k.x - 19.0) / ((W - 38) as f32 / 3.0)) as usize;
+        let by = ((k.y - 19.0) / ((H - 38) as f32 / 3.0)) as usize;
+        blocks[by.min(2) * 3 + bx.min(2)] += 1;
+    }
+    assert!(blocks.iter().all(|&b| b >= 3), "{blocks:?}");
+}
+
+#[test]
+fn flat_image_gives_no_features() {
+    let px = vec![128u8; W * H];
+    let (r, f) = extract(&px, W, H, 500, None);
+    assert_eq!(r.unwrap().features, 0);
+    assert!(f.is_empty());
+}
+
+#[test]
+fn bad_input_is_an_error() {
+    let px = pattern(38, 100, 1);
+    let (r, _) = extract(&px, 38, 100, 100, None);
+    assert_eq!(
+        r.unwrap_err(),
+        OrbError::ImageTooSmall {
+            width: 38,
+            height: 100
+        }
+    );
+    // Larger than the scratch (the preset).
+    let big = pattern(330, 200, 1);
+    let mut pyr = Box::new(Pyramid::<{ pyramid_bytes(330, 200, 8, 1.2) }>::new());
+    pyr.build(&ImageView::packed(&big, 330, 200).unwrap(), 8, 1.2)
+        .unwrap();
+    let mut scratch = Box::new(Scratch::new());
+    let mut f = Box::new(Features::<1000>::new());
+    let e = extract_into(&pyr, None, &Config::new(100), &mut scratch, &mut f);
+    assert_eq!(
+        e.unwrap_err(),
+        OrbError::TooLarge {
+            width: 330,
+            height: 200
+        }
+    );
+    // An unbuilt pyramid, too many features, a bad config.
+    let empty = Box::new(Pyr::new());
+    assert_eq!(
+        extract_into(&empty, None, &Config::new(10), &mut scratch, &mut f).unwrap_err(),
+        OrbError::EmptyPyramid
+    );
+    let (r, _) = extract(&pattern(W, H, 1), W, H, 1001, None);
+    assert!(matches!(
+        r,
+        Err(OrbError::CapacityTooSmall {
+            requested: 1001,
+            capacity: 1000
+        })
+    ));
+    let mut c = Config::new(10);
+    c.cell_px = 100;
+    assert!(c.validate().is_err());
+    c = Config::new(10);
+    c.fast_min_threshold = 30;
+    assert!(c.validate().is_err());
+}
+
+#[test]
+fn costmap_moves_features_to_reliable_regions() {
+    let px = pattern(W, H, 2020);
+    // Left half unreliable (cost 230), right half reliable (0).
+    let (cw, ch) = (W / 8, H / 8);
+    let cells: Vec<u8> = (0..cw * ch)
+        .map(|i| if i % cw < cw / 2 { 230 } else { 0 })
+        .collect();
+    let cm = CostmapView::new(&cells, cw, ch, 8).unwrap();
+    let (_, plain) = extract(&px, W, H, 500, None);
+    let (r, guided) = extract(&px, W, H, 500, Some(&cm));
+    assert!(r.unwrap().guided);
+    let left = |f: &Features<1000>| {
+        f.keypoints()
+            .iter()
+            .filter(|k| k.x < (W / 2) as f32)
+            .count()
+    };
+    let (lp, lg) = (left(&plain), left(&guided));
+    assert!(lg * 2 < lp, "left-half features: plain {lp}, guided {lg}");
+    // Still at least one per cell: the left half is not emptied.
+    assert!(lg > 0);
+}
+
+#[test]
+fn descriptors_survive_a_small_shift() {
+    // The same texture shifted by 2 px: most level-0 features find their twin at Hamming < 50.
+    let (w, h) = (W, H);
+    let base = pattern(w + 2, h, 5);
+    let a: Vec<u8> = (0..h)
+        .flat_map(|y| base[y * (w + 2)..y * (w + 2) + w].to_vec())
+        .collect();
+    let b: Vec<u8> = (0..h)
+        .flat_map(|y| base[y * (w + 2) + 2..y * (w + 2) + 2 + w].to_vec())
+        .collect();
+    let (_, fa) = extract(&a, w, h, 500, None);
+    let (_, fb) = extract(&b, w, h, 500, None);
+    let mut found = 0;
+    let mut total = 0;
+    for (ka, da) in fa
+        .keypoints()
+        .iter()
+        .zip(fa.descriptors())
+        .filter(|(k, _)| k.level == 0)
+    {
+        total += 1;
+        let twin = fb.keypoints().iter().zip(fb.descriptors()).find(|(kb, _)| {
+            kb.level == 0 && (kb.x + 2.0 - ka.x).abs() < 0.5 && (kb.y - ka.y).abs() < 0.5
+        });
+        if let Some((_, db)) = twin {
+            let hd: u32 = da.iter().zip(db).map(|(x, y)| (x ^ y).count_ones()).sum();
+            if hd < 50 {
+                found += 1;
+            }
+        }
+    }
+    assert!(total > 50 && found * 10 >= total * 7, "{found}/{total}");
+}

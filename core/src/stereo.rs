@@ -1,0 +1,341 @@
+//! Stereo matching of ORB features on a rectified pair (ORB-SLAM2's `ComputeStereoMatches`,
+//! DESIGN.md §6), giving each left keypoint a right-image column `u_r` and a depth.
+//!
+//! For each left keypoint: the right keypoints whose row band (±[`BAND_FACTOR`]`·s^level` px of
+//! the *right* keypoint's level, in whole rows as ORB-SLAM2 indexes them) contains the left row,
+//! whose octave is within ±1 and whose column gives a disparity in `[0, f]` (depth of at least
+//! one baseline) are compared by Hamming distance; the best must be below [`MAX_HAMMING`]. Its
+//! column is refined by the sum of absolute differences of 11×11 windows (each minus its centre
+//! pixel) at the left keypoint's level, sliding ±[`SAD_SEARCH_RADIUS`] px; a best at either end
+//! is rejected; a parabola through the best three SADs gives the sub-pixel offset, rejected
+//! beyond ±1 px (or when the fit degenerates). Finally matches whose SAD is at least
+//! [`SAD_MEDIAN_FACTOR`] × the median SAD are dropped.
+//!
+//! Right keypoints are indexed by a sort on (y, index), so no per-row lists are needed; memory is
+//! [`StereoScratch<N>`] (caller-owned). Empty inputs give an all-unmatched output. SADs are exact
+//! integers; everything is deterministic.
+
+use crate::camera::StereoCamera;
+use crate::matcher::{hamming, TH_HIGH, TH_LOW};
+use crate::orb::Features;
+use crate::pyramid::Pyramid;
+
+/// Best Hamming distance must be below this (ORB-SLAM2: `(TH_HIGH + TH_LOW) / 2` = 75).
+pub const MAX_HAMMING: u32 = (TH_HIGH + TH_LOW) / 2;
+/// Row band half-height per unit of scale (ORB-SLAM2: `2·scale`).
+pub const BAND_FACTOR: f32 = 2.0;
+/// SAD window half side, px (11×11).
+pub const SAD_HALF_WINDOW: usize = 5;
+/// SAD search radius, px (ORB-SLAM2's `L`).
+pub const SAD_SEARCH_RADIUS: usize = 5;
+/// Matches with SAD ≥ this × median are dropped (ORB-SLAM2: 1.5 · 1.4).
+pub const SAD_MEDIAN_FACTOR: f32 = 1.5 * 1.4;
+/// Disparity assigned to a match whose refined disparity is ≤ 0 (ORB-SLAM2).
+pub const MIN_DISPARITY_PX: f32 = 0.01;
+
+/// The stereo measurement of one left keypoint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StereoMatch {
+    /// Column in the right image, px (level 0); negative when unmatched.
+    pub u_r: f32,
+    /// Depth, m; negative when unmatched.
+    pub depth_m: f32,
+}
+
+impl StereoMatch {
+    /// No match.
+    pub const NONE: Self = Self {
+        u_r: -1.0,
+        depth_m: -1.0,
+    };
+    /// Whether this keypoint has a stereo match.
+    pub fn is_matched(&self) -> bool {
+        self.depth_m > 0.0
+    }
+}
+
+/// Per-left-keypoint stereo results (index `i` belongs to left feature `i`).
+#[derive(Clone)]
+pub struct StereoMatches<const N: usize> {
+    matches: [StereoMatch; N],
+    len: usize,
+}
+
+impl<const N: usize> Default for StereoMatches<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const N: usize> StereoMatches<N> {
+    /// All unmatched, length 0.
+    pub const fn new() -> Self {
+        Self {
+            matches: [StereoMatch::NONE; N],
+            len: 0,
+        }
+    }
+    /// The results, one per left feature.
+    pub fn as_slice(&self) -> &[StereoMatch] {
+        &self.matches[..self.len]
+    }
+    /// Number of left features covered.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    /// Whether empty.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    /// Matched count.
+    pub fn matched(&self) -> usize {
+        self.as_slice().iter().filter(|m| m.is_matched()).count()
+    }
+    /// Feeds the results to a digest.
+    pub fn digest_into(&self, d: &mut crate::digest::Digest) {
+        d.u32(self.len as u32);
+        for m in self.as_slice() {
+            d.f32(m.u_r).f32(m.depth_m);
+        }
+    }
+}
+
+/// Counters of one stereo matching run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Stats {
+    /// Left keypoints with at least one right candidate in their band.
+    pub with_candidates: u32,
+    /// Of those, with a best Hamming distance below [`MAX_HAMMING`].
+    pub descriptor_matches: u32,
+    /// Of those, refined by SAD + parabola with a disparity in range.
+    pub refined: u32,
+    /// Dropped by the median-SAD rule.
+    pub median_rejected: u32,
+    /// Final matches.
+    pub matched: u32,
+    /// Median SAD of the refined matches (0 when none).
+    pub median_sad: u32,
+}
+
+/// Why stereo matching could not run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StereoError {
+    /// The two pyramids differ in size or level count.
+    PyramidMismatch,
+}
+
+impl core::fmt::Display for StereoError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::PyramidMismatch => write!(f, "stereo: left and right pyramids differ in size"),
+        }
+    }
+}
+
+impl core::error::Error for StereoError {}
+
+/// Working memory for `N` features per image.
+pub struct StereoScratch<const N: usize> {
+    order: [u16; N],
+    dists: [(u32, u16); N],
+}
+
+impl<const N: usize> Default for StereoScratch<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const N: usize> StereoScratch<N> {
+    /// Zeroed scratch (`const fn`). `N` must fit `u16` indices (≤ 65535; larger sets are
+    /// matched on their first 65535 features).
+    pub const fn new() -> Self {
+        Self {
+            order: [0; N],
+            dists: [(0, 0); N],
+        }
+    }
+}
+
+/// Matches `left` against `right` features of a rectified pair into `out` (one entry per left
+/// feature).
+pub fn match_into<const B: usize, const N: usize>(
+    left_pyr: &Pyramid<B>,
+    right_pyr: &Pyramid<B>,
+    left: &Features<N>,
+    right: &Features<N>,
+    camera: &StereoCamera<f32>,
+    scratch: &mut StereoScratch<N>,
+    out: &mut StereoMatches<N>,
+) -> Result<Stats, StereoError> {
+    out.len = 0;
+    let levels = left_pyr.levels();
+    if levels != right_pyr.levels() {
+        return Err(StereoError::PyramidMismatch);
+    }
+    for l in 0..levels {
+        match (left_pyr.level(l), right_pyr.level(l)) {
+            (Some(a), Some(b)) if a.width() == b.width() && a.height() == b.height() => {}
+            _ => return Err(StereoError::PyramidMismatch),
+        }
+    }
+    let nl = left.len().min(usize::from(u16::MAX));
+    let nr = right.len().min(usize::from(u16::MAX));
+    out.len = nl;
+    for m in out.matches[..nl].iter_mut() {
+        *m = StereoMatch::NONE;
+    }
+    let mut stats = Stats::default();
+    if nl == 0 || nr == 0 || levels == 0 {
+        return Ok(stats);
+    }
+    let scales = *left_pyr.scales();
+    let rkp = right.keypoints();
+    let rdesc = right.descriptors();
+    // Right keypoints sorted by (y, index).
+    let order = &mut scratch.order[..nr];
+    for (i, o) in order.iter_mut().enumerate() {
+        *o = i as u16;
+    }
+    order.sort_unstable_by(|&a, &b| {
+        rkp[usize::from(a)]
+            .y
+            .total_cmp(&rkp[usize::from(b)].y)
+            .then(a.cmp(&b))
+    });
+    let band_max = BAND_FACTOR * scales.scale(levels - 1);
+    let min_d = 0.0f32;
+    let max_d = camera.fx();
+    let bf = camera.bf();
+    let mut nd = 0usize;
+    let w = SAD_HALF_WINDOW as isize;
+    let lr = SAD_SEARCH_RADIUS as isize;
+    for (il, (kl, dl)) in left
+        .keypoints()
+        .iter()
+        .zip(left.descriptors())
+        .enumerate()
+        .take(nl)
+    {
+        let row = crate::math::floor(kl.y);
+        // Candidates have y within the widest band (+1 row for the whole-row rounding).
+        let lo = row - band_max - 1.0;
+        let hi = row + band_max + 1.0;
+        let start = order.partition_point(|&j| rkp[usize::from(j)].y < lo);
+        let (u_l, level_l) = (kl.x, i32::from(kl.level));
+        let (min_u, max_u) = (u_l - max_d, u_l - min_d);
+        let mut best = (u32::MAX, usize::MAX);
+        let mut any = false;
+        for &j in order[start..].iter() {
+            let kr = &rkp[usize::from(j)];
+            if kr.y > hi {
+                break;
+            }
+            let r = BAND_FACTOR * scales.scale(usize::from(kr.level));
+            if !(crate::math::floor(kr.y - r) <= row && row <= crate::math::ceil(kr.y + r)) {
+                continue;
+            }
+            any = true;
+            let lv = i32::from(kr.level);
+            if lv < level_l - 1 || lv > level_l + 1 {
+                continue;
+            }
+            if kr.x < min_u || kr.x > max_u {
+                continue;
+            }
+            let d = hamming(dl, &rdesc[usize::from(j)]);
+            if d < best.0 || (d == best.0 && usize::from(j) < best.1) {
+                best = (d, usize::from(j));
+            }
+        }
+        if any {
+            stats.with_candidates += 1;
+        }
+        if best.0 >= MAX_HAMMING {
+            continue;
+        }
+        stats.descriptor_matches += 1;
+        // SAD refinement at the left keypoint's level.
+        let lvl = usize::from(kl.level);
+        let (Some(li), Some(ri)) = (left_pyr.level(lvl), right_pyr.level(lvl)) else {
+            continue;
+        };
+        let inv = scales.inv_scale(lvl);
+        let su_l = crate::math::round_to_i32(u_l * inv) as isize;
+        let sv_l = crate::math::round_to_i32(kl.y * inv) as isize;
+        let su_r0 = crate::math::round_to_i32(rkp[best.1].x * inv) as isize;
+        let (lw, lh) = (li.width() as isize, li.height() as isize);
+        if su_l - w < 0 || su_l + w >= lw || sv_l - w < 0 || sv_l + w >= lh {
+            continue;
+        }
+        if su_r0 - lr - w < 0 || su_r0 + lr + w >= lw {
+            continue;
+        }
+        let cl = i32::from(li.get(su_l as usize, sv_l as usize));
+        let mut dists = [0u32; 2 * SAD_SEARCH_RADIUS + 1];
+        let (mut best_sad, mut best_inc) = (u32::MAX, 0isize);
+        for (k, inc) in (-lr..=lr).enumerate() {
+            let cu = su_r0 + inc;
+            let cr = i32::from(ri.get(cu as usize, sv_l as usize));
+            let mut sad = 0u32;
+            for dy in -w..=w {
+                let lrow = li.row((sv_l + dy) as usize);
+                let rrow = ri.row((sv_l + dy) as usize);
+                let lseg = &lrow[(su_l - w) as usize..=(su_l + w) as usize];
+                let rseg = &rrow[(cu - w) as usize..=(cu + w) as usize];
+                for (&a, &b) in lseg.iter().zip(rseg) {
+                    sad += ((i32::from(a) - cl) - (i32::from(b) - cr)).unsigned_abs();
+                }
+            }
+            dists[k] = sad;
+            if sad < best_sad {
+                best_sad = sad;
+                best_inc = inc;
+            }
+        }
+        if best_inc == -lr || best_inc == lr {
+            continue;
+        }
+        let k = (best_inc + lr) as usize;
+        let (d1, d2, d3) = (dists[k - 1] as f32, dists[k] as f32, dists[k + 1] as f32);
+        let delta = (d1 - d3) / (2.0 * (d1 + d3 - 2.0 * d2));
+        if !(-1.0..=1.0).contains(&delta) {
+            continue;
+        }
+        let mut u_r = scales.scale(lvl) * (su_r0 as f32 + best_inc as f32 + delta);
+        let mut disparity = u_l - u_r;
+        if !(disparity >= min_d && disparity < max_d) {
+            continue;
+        }
+        if disparity <= 0.0 {
+            disparity = MIN_DISPARITY_PX;
+            u_r = u_l - MIN_DISPARITY_PX;
+        }
+        out.matches[il] = StereoMatch {
+            u_r,
+            depth_m: bf / disparity,
+        };
+        scratch.dists[nd] = (best_sad, il as u16);
+        nd += 1;
+        stats.refined += 1;
+    }
+    if nd > 0 {
+        let dists = &mut scratch.dists[..nd];
+        dists.sort_unstable();
+        let median = dists[nd / 2].0;
+        stats.median_sad = median;
+        let th = SAD_MEDIAN_FACTOR * median as f32;
+        for &(d, il) in dists.iter().rev() {
+            if (d as f32) < th {
+                break;
+            }
+            out.matches[usize::from(il)] = StereoMatch::NONE;
+            stats.median_rejected += 1;
+        }
+    }
+    stats.matched = stats.refined - stats.median_rejected;
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests;
