@@ -38,6 +38,7 @@
 #[cfg(test)]
 extern crate std;
 
+pub mod ba;
 pub mod camera;
 pub mod costmap;
 pub mod digest;

@@ -1,0 +1,794 @@
+//! The sliding-window bundle adjustment: keyframe poses and landmarks jointly, landmarks
+//! eliminated by the Schur complement, in fixed memory.
+//!
+//! ## Problem
+//!
+//! Keyframes ([`Keyframe`]: `cam_from_world` and a `fixed` flag), points (world frame) and
+//! observations ([`WindowObservation`]: keyframe index, point index, measurement, `1/σ²`, Huber
+//! δ). The window's keyframes are free; older keyframes that see window points are added with
+//! `fixed = true` (they constrain the points and fix the gauge). Capacities are const
+//! parameters: `KF` keyframe slots (free + fixed), `P` points, `O` observations;
+//! [`crate::preset`] sizes them per target. A point may be seen at most `KF` times.
+//!
+//! ## Algorithm
+//!
+//! Levenberg–Marquardt (see [`crate::ba`]) on `F = ½ Σ ρ_k(e²_k)`. Each iteration builds, point
+//! by point, the damped 3×3 point block `V_j`, the 6×3 pose–point blocks `W_aj` and eliminates the
+//! point: `S = (H_cc + D_c) − Σ_j W_j V_j⁻¹ W_jᵀ`, `b = −g_c + Σ_j W_j V_j⁻¹ g_j`. `S` is a dense
+//! block matrix over the free keyframes (`6F × 6F`, F ≤ KF), factorised by a blocked Cholesky
+//! on its 6×6 blocks; the points follow by back-substitution `δp_j = V_j⁻¹(−g_j − W_jᵀ δc)`.
+//! Nothing per observation is stored between passes: the second pass re-linearises (memory is
+//! scarcer than flops on the boards). Points whose damped block is not positive definite are
+//! left unchanged that iteration (counted in [`WindowStats::points_skipped`]).
+//!
+//! [`WindowConfig::default`] is ORB-SLAM2's local BA: [`ROBUST_ITERATIONS`] (5) iterations with
+//! the kernel, then observations with `χ² > χ²₀.₉₅` (not scaled by q) or non-positive depth are
+//! dropped, then [`FINAL_ITERATIONS`] (10) without the kernel; after the last iteration every
+//! observation's χ² and outlier flag are recomputed by the same test (ORB-SLAM2 erases those
+//! observations from the map). [`WindowConfig::converge`] instead runs the robust cost to
+//! convergence with Ceres' tolerances (the `ivslam ba` tool and the Ceres comparison).
+//!
+//! ## Invariants and degenerate input
+//!
+//! Inputs are validated when added (indices in range, values finite, weights ≥ 0). Observations
+//! behind their camera at the start are excluded and flagged. No usable observation is
+//! [`BaError::NoObservations`]; every keyframe fixed optimises only the points; a step that puts a
+//! used observation behind its camera is rejected. Nothing panics and nothing allocates.
+//!
+//! ## Precision (measured on the shipped problem, BENCHMARKS.md)
+//!
+//! See `BENCHMARKS.md` ("Bundle adjustment vs Ceres") for the f32-vs-f64 figures; the summary is
+//! in [`crate::ba`].
+
+use super::observation::{chi2, inv_sigma2_for_level, linearize, residual, Measurement};
+use super::robust::{chi2_95, huber_delta, kernel};
+use super::{BaError, Termination, TrustRegion, INITIAL_TRUST_RADIUS, MIN_RELATIVE_DECREASE};
+use crate::camera::StereoCamera;
+use crate::geometry::Se3;
+use crate::math::{self, Real};
+use nalgebra::{Matrix3, Matrix6, Matrix6x3, Vector3, Vector6};
+
+/// Robust LM iterations before outlier removal (ORB-SLAM2 local BA).
+pub const ROBUST_ITERATIONS: u32 = 5;
+/// LM iterations without the kernel after outlier removal (ORB-SLAM2 local BA).
+pub const FINAL_ITERATIONS: u32 = 10;
+/// Ceres' function tolerance used by [`WindowConfig::converge`] (shared/data/ba/README.md).
+pub const CONVERGE_FUNCTION_TOLERANCE: f64 = 1e-8;
+/// Ceres' gradient tolerance used by [`WindowConfig::converge`].
+pub const CONVERGE_GRADIENT_TOLERANCE: f64 = 1e-12;
+/// Ceres' parameter tolerance used by [`WindowConfig::converge`].
+pub const CONVERGE_PARAMETER_TOLERANCE: f64 = 1e-10;
+
+/// Marks a keyframe without a column in the reduced system.
+const NOT_FREE: u16 = u16::MAX;
+
+/// A keyframe of the problem.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Keyframe<T: Real> {
+    /// Its pose.
+    pub cam_from_world: Se3<T>,
+    /// Held fixed (outside the window, or the gauge keyframe).
+    pub fixed: bool,
+}
+
+/// One measurement of a point by a keyframe.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindowObservation<T: Real> {
+    /// Index of the keyframe (order of [`WindowBa::add_keyframe`]).
+    pub keyframe: u16,
+    /// Index of the point (order of [`WindowBa::add_point`]).
+    pub point: u32,
+    /// The measurement.
+    pub measurement: Measurement<T>,
+    /// Information `1/σ²`.
+    pub inv_sigma2: T,
+    /// Huber threshold δ on the Mahalanobis norm.
+    pub huber_delta: T,
+}
+
+impl<T: Real> WindowObservation<T> {
+    /// An observation at pyramid `level` with costmap quality `quality` (1 = introspection
+    /// off): `1/σ² = 1.2^(−2·level)`, `δ = sqrt(χ²₀.₉₅(dof))·q`.
+    pub fn new(
+        keyframe: u16,
+        point: u32,
+        measurement: Measurement<T>,
+        level: u8,
+        quality: T,
+    ) -> Self {
+        Self {
+            keyframe,
+            point,
+            measurement,
+            inv_sigma2: inv_sigma2_for_level(level),
+            huber_delta: huber_delta(measurement.dof(), quality),
+        }
+    }
+}
+
+/// The iteration schedule.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindowConfig<T> {
+    /// LM iterations with the Huber kernel.
+    pub robust_iterations: u32,
+    /// Drop χ²-gate failures and points behind a camera after the robust iterations.
+    pub remove_outliers: bool,
+    /// LM iterations without the kernel after outlier removal.
+    pub final_iterations: u32,
+    /// Stop when `|ΔF| ≤ tol·F` after an accepted step (0 = off).
+    pub function_tolerance: T,
+    /// Stop when the largest gradient entry is ≤ tol (0 = off).
+    pub gradient_tolerance: T,
+    /// Stop when `‖δ‖ ≤ tol·(‖x‖ + tol)` (0 = off).
+    pub parameter_tolerance: T,
+}
+
+impl<T: Real> Default for WindowConfig<T> {
+    /// ORB-SLAM2's local BA schedule: 5 robust, outlier removal, 10 plain; fixed counts.
+    fn default() -> Self {
+        Self {
+            robust_iterations: ROBUST_ITERATIONS,
+            remove_outliers: true,
+            final_iterations: FINAL_ITERATIONS,
+            function_tolerance: T::zero(),
+            gradient_tolerance: T::zero(),
+            parameter_tolerance: T::zero(),
+        }
+    }
+}
+
+impl<T: Real> WindowConfig<T> {
+    /// The robust cost to convergence (Ceres' tolerances), at most `max_iterations`, no outlier
+    /// removal.
+    pub fn converge(max_iterations: u32) -> Self {
+        Self {
+            robust_iterations: max_iterations,
+            remove_outliers: false,
+            final_iterations: 0,
+            function_tolerance: T::lit(CONVERGE_FUNCTION_TOLERANCE),
+            gradient_tolerance: T::lit(CONVERGE_GRADIENT_TOLERANCE),
+            parameter_tolerance: T::lit(CONVERGE_PARAMETER_TOLERANCE),
+        }
+    }
+
+    fn valid(&self) -> bool {
+        [
+            self.function_tolerance,
+            self.gradient_tolerance,
+            self.parameter_tolerance,
+        ]
+        .iter()
+        .all(|&t| t >= T::zero() && math::is_finite(t))
+    }
+}
+
+/// Counters of one solve.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct WindowStats {
+    /// LM iterations (damped solves, accepted or not), all stages.
+    pub iterations: u32,
+    /// Accepted steps.
+    pub accepted_steps: u32,
+    /// `½Σρ` with the kernel at the start.
+    pub initial_cost: f64,
+    /// `½Σρ` with the kernel after the robust stage.
+    pub robust_cost: f64,
+    /// `½Σρ` of the last stage run (plain `½Σe²` if the final stage ran), at the end.
+    pub final_cost: f64,
+    /// Free keyframes (columns of the reduced system / 6).
+    pub free_keyframes: u32,
+    /// Observations excluded at the start because their point was behind the camera.
+    pub behind_camera: u32,
+    /// Observations flagged as outliers at the end.
+    pub outliers: u32,
+    /// Point updates skipped because the damped point block was not positive definite.
+    pub points_skipped: u32,
+    /// Why the last stage stopped.
+    pub termination: Termination,
+}
+
+/// A point's eliminated block: damped `V_j`, `g_j`, and its free pose–point blocks.
+struct PointBlock<T: Real, const KF: usize> {
+    v: Matrix3<T>,
+    g: Vector3<T>,
+    w: [Matrix6x3<T>; KF],
+    col: [u16; KF],
+    n: usize,
+    used: usize,
+}
+
+/// The sliding-window BA problem and solver, all storage inline (see the module docs).
+pub struct WindowBa<T: Real, const KF: usize, const P: usize, const O: usize> {
+    keyframes: heapless::Vec<Keyframe<T>, KF>,
+    points: heapless::Vec<Vector3<T>, P>,
+    observations: heapless::Vec<WindowObservation<T>, O>,
+    outlier: [bool; O],
+    chi2: [T; O],
+    // Observations grouped by point (counting sort, stable).
+    order: [u32; O],
+    point_start: [u32; P],
+    point_count: [u32; P],
+    // Reduced system over free keyframes: lower blocks s[i][j], i ≥ j.
+    free_col: [u16; KF],
+    s: [[Matrix6<T>; KF]; KF],
+    rhs: [Vector6<T>; KF],
+    grad: [Vector6<T>; KF],
+    damp: [Vector6<T>; KF],
+    step: [Vector6<T>; KF],
+    pose_backup: [Se3<T>; KF],
+    point_backup: [Vector3<T>; P],
+}
+
+impl<T: Real, const KF: usize, const P: usize, const O: usize> Default for WindowBa<T, KF, P, O> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P, O> {
+    /// An empty problem. Large instances should be built in place (the host builds them on its
+    /// core-stack thread).
+    pub fn new() -> Self {
+        Self {
+            keyframes: heapless::Vec::new(),
+            points: heapless::Vec::new(),
+            observations: heapless::Vec::new(),
+            outlier: [false; O],
+            chi2: [T::zero(); O],
+            order: [0; O],
+            point_start: [0; P],
+            point_count: [0; P],
+            free_col: [NOT_FREE; KF],
+            s: [[Matrix6::zeros(); KF]; KF],
+            rhs: [Vector6::zeros(); KF],
+            grad: [Vector6::zeros(); KF],
+            damp: [Vector6::zeros(); KF],
+            step: [Vector6::zeros(); KF],
+            pose_backup: [Se3::identity(); KF],
+            point_backup: [Vector3::zeros(); P],
+        }
+    }
+
+    /// Empties the problem (capacity kept).
+    pub fn clear(&mut self) {
+        self.keyframes.clear();
+        self.points.clear();
+        self.observations.clear();
+    }
+
+    /// Adds a keyframe; returns its index.
+    pub fn add_keyframe(&mut self, cam_from_world: Se3<T>, fixed: bool) -> Result<u16, BaError> {
+        let index = self.keyframes.len() as u32;
+        if !cam_from_world.is_finite() {
+            return Err(BaError::NotFinite {
+                what: "keyframe pose",
+                index,
+            });
+        }
+        if self.keyframes.len() >= usize::from(NOT_FREE) {
+            return Err(BaError::CapacityExceeded {
+                what: "keyframe",
+                capacity: u32::from(NOT_FREE),
+            });
+        }
+        self.keyframes
+            .push(Keyframe {
+                cam_from_world,
+                fixed,
+            })
+            .map_err(|_| BaError::CapacityExceeded {
+                what: "keyframe",
+                capacity: KF as u32,
+            })?;
+        Ok(index as u16)
+    }
+
+    /// Adds a point (world frame); returns its index.
+    pub fn add_point(&mut self, point_world: Vector3<T>) -> Result<u32, BaError> {
+        let index = self.points.len() as u32;
+        if !point_world.iter().all(|&x| math::is_finite(x)) {
+            return Err(BaError::NotFinite {
+                what: "point",
+                index,
+            });
+        }
+        self.points
+            .push(point_world)
+            .map_err(|_| BaError::CapacityExceeded {
+                what: "point",
+                capacity: P as u32,
+            })?;
+        Ok(index)
+    }
+
+    /// Adds an observation of an existing point by an existing keyframe; returns its index.
+    pub fn add_observation(&mut self, obs: WindowObservation<T>) -> Result<u32, BaError> {
+        let index = self.observations.len() as u32;
+        if usize::from(obs.keyframe) >= self.keyframes.len()
+            || obs.point as usize >= self.points.len()
+        {
+            return Err(BaError::IndexOutOfRange { index });
+        }
+        if !(obs.measurement.is_finite()
+            && math::is_finite(obs.inv_sigma2)
+            && math::is_finite(obs.huber_delta))
+        {
+            return Err(BaError::NotFinite {
+                what: "observation",
+                index,
+            });
+        }
+        if obs.inv_sigma2 < T::zero() || obs.huber_delta < T::zero() {
+            return Err(BaError::InvalidWeight { index });
+        }
+        self.observations
+            .push(obs)
+            .map_err(|_| BaError::CapacityExceeded {
+                what: "observation",
+                capacity: O as u32,
+            })?;
+        Ok(index)
+    }
+
+    /// The keyframes (optimised in place by [`Self::solve`]).
+    pub fn keyframes(&self) -> &[Keyframe<T>] {
+        &self.keyframes
+    }
+    /// The points (optimised in place).
+    pub fn points(&self) -> &[Vector3<T>] {
+        &self.points
+    }
+    /// The observations.
+    pub fn observations(&self) -> &[WindowObservation<T>] {
+        &self.observations
+    }
+    /// Outlier flag of every observation after the last [`Self::solve`].
+    pub fn outliers(&self) -> &[bool] {
+        &self.outlier[..self.observations.len()]
+    }
+    /// χ² of every observation after the last [`Self::solve`] (`+∞` behind the camera).
+    pub fn chi2(&self) -> &[T] {
+        &self.chi2[..self.observations.len()]
+    }
+
+    /// `½Σρ` over the observations not flagged as outliers (kernel on or off), or `None` if one
+    /// of them is behind its camera.
+    pub fn cost(&self, camera: &StereoCamera<T>, robust: bool) -> Option<T> {
+        let mut c = T::zero();
+        for (o, _) in self
+            .observations
+            .iter()
+            .zip(self.outlier.iter())
+            .filter(|(_, &out)| !out)
+        {
+            let pose = &self.keyframes[usize::from(o.keyframe)].cam_from_world;
+            let r = residual(camera, pose, &self.points[o.point as usize], &o.measurement)?;
+            c += kernel(chi2(&r, o.inv_sigma2), o.huber_delta, robust).rho;
+        }
+        Some(c * T::lit(0.5))
+    }
+
+    /// Optimises the free keyframes and all points under `config`; the problem's values are
+    /// updated in place, [`Self::outliers`] and [`Self::chi2`] describe the result.
+    pub fn solve(
+        &mut self,
+        camera: &StereoCamera<T>,
+        config: &WindowConfig<T>,
+    ) -> Result<WindowStats, BaError> {
+        if !config.valid() {
+            return Err(BaError::InvalidConfig);
+        }
+        self.group_by_point()?;
+        let mut stats = WindowStats::default();
+        let mut free = 0u16;
+        for (k, col) in self.keyframes.iter().zip(self.free_col.iter_mut()) {
+            *col = if k.fixed {
+                NOT_FREE
+            } else {
+                free += 1;
+                free - 1
+            };
+        }
+        stats.free_keyframes = u32::from(free);
+        // Exclude what cannot be projected at the start.
+        let mut usable = 0u32;
+        for (i, o) in self.observations.iter().enumerate() {
+            let pose = &self.keyframes[usize::from(o.keyframe)].cam_from_world;
+            let ok =
+                residual(camera, pose, &self.points[o.point as usize], &o.measurement).is_some();
+            self.outlier[i] = !ok;
+            usable += u32::from(ok);
+        }
+        stats.behind_camera = self.observations.len() as u32 - usable;
+        if usable == 0 {
+            return Err(BaError::NoObservations);
+        }
+        stats.initial_cost = self
+            .cost(camera, true)
+            .map_or(f64::INFINITY, |c| c.to_f64());
+        stats.termination =
+            self.levenberg_marquardt(camera, true, config.robust_iterations, config, &mut stats);
+        stats.robust_cost = self
+            .cost(camera, true)
+            .map_or(f64::INFINITY, |c| c.to_f64());
+        stats.final_cost = stats.robust_cost;
+        if config.remove_outliers {
+            self.classify(camera);
+        }
+        if config.final_iterations > 0 {
+            stats.termination = self.levenberg_marquardt(
+                camera,
+                false,
+                config.final_iterations,
+                config,
+                &mut stats,
+            );
+            stats.final_cost = self
+                .cost(camera, false)
+                .map_or(f64::INFINITY, |c| c.to_f64());
+        }
+        stats.outliers = self.classify(camera);
+        Ok(stats)
+    }
+
+    /// χ² of every observation and its outlier flag (gate unscaled by q, or behind camera).
+    fn classify(&mut self, camera: &StereoCamera<T>) -> u32 {
+        let mut outliers = 0;
+        for (i, o) in self.observations.iter().enumerate() {
+            let pose = &self.keyframes[usize::from(o.keyframe)].cam_from_world;
+            let c = match residual(camera, pose, &self.points[o.point as usize], &o.measurement) {
+                Some(r) => chi2(&r, o.inv_sigma2),
+                None => T::lit(f64::INFINITY),
+            };
+            self.chi2[i] = c;
+            let out = !(c <= chi2_95::<T>(o.measurement.dof()));
+            self.outlier[i] = out;
+            outliers += u32::from(out);
+        }
+        outliers
+    }
+
+    /// Stable counting sort of the observations by point.
+    fn group_by_point(&mut self) -> Result<(), BaError> {
+        let np = self.points.len();
+        self.point_count[..np].fill(0);
+        for o in self.observations.iter() {
+            self.point_count[o.point as usize] += 1;
+        }
+        let mut start = 0u32;
+        for j in 0..np {
+            if self.point_count[j] as usize > KF {
+                return Err(BaError::TooManyObservationsOfPoint { point: j as u32 });
+            }
+            self.point_start[j] = start;
+            start += self.point_count[j];
+            self.point_count[j] = 0;
+        }
+        for (i, o) in self.observations.iter().enumerate() {
+            let j = o.point as usize;
+            self.order[(self.point_start[j] + self.point_count[j]) as usize] = i as u32;
+            self.point_count[j] += 1;
+        }
+        Ok(())
+    }
+
+    /// Linearises point `j`'s used observations; with `accumulate`, adds their pose blocks,
+    /// gradients and Hessian diagonals into the reduced system.
+    fn point_block(
+        &mut self,
+        camera: &StereoCamera<T>,
+        j: usize,
+        robust: bool,
+        accumulate: bool,
+        block: &mut PointBlock<T, KF>,
+    ) {
+        block.v = Matrix3::zeros();
+        block.g = Vector3::zeros();
+        block.n = 0;
+        block.used = 0;
+        let start = self.point_start[j] as usize;
+        let end = start + self.point_count[j] as usize;
+        let point = self.points[j];
+        for &oi in &self.order[start..end] {
+            let oi = oi as usize;
+            if self.outlier[oi] {
+                continue;
+            }
+            let o = &self.observations[oi];
+            let kf = usize::from(o.keyframe);
+            let Some(lin) = linearize(
+                camera,
+                &self.keyframes[kf].cam_from_world,
+                &point,
+                &o.measurement,
+            ) else {
+                continue;
+            };
+            let w = kernel(chi2(&lin.residual, o.inv_sigma2), o.huber_delta, robust).weight
+                * o.inv_sigma2;
+            if !(w > T::zero()) {
+                continue;
+            }
+            block.used += 1;
+            let jpt = lin.d_res_d_point.transpose();
+            block.v += jpt * lin.d_res_d_point * w;
+            block.g += jpt * lin.residual * w;
+            let col = self.free_col[kf];
+            if col == NOT_FREE {
+                continue;
+            }
+            let jct = lin.d_res_d_pose.transpose();
+            if accumulate {
+                let c = usize::from(col);
+                let h = jct * lin.d_res_d_pose * w;
+                self.s[c][c] += h;
+                self.grad[c] += jct * lin.residual * w;
+                for i in 0..6 {
+                    self.damp[c][i] += h[(i, i)];
+                }
+            }
+            block.w[block.n] = jct * lin.d_res_d_point * w;
+            block.col[block.n] = col;
+            block.n += 1;
+        }
+    }
+
+    /// One LM stage; returns why it stopped.
+    fn levenberg_marquardt(
+        &mut self,
+        camera: &StereoCamera<T>,
+        robust: bool,
+        iterations: u32,
+        config: &WindowConfig<T>,
+        stats: &mut WindowStats,
+    ) -> Termination {
+        let Some(mut cost) = self.cost(camera, robust) else {
+            return Termination::TrustRegionCollapsed;
+        };
+        let mut tr = TrustRegion::new(T::lit(INITIAL_TRUST_RADIUS));
+        let nf = stats.free_keyframes as usize;
+        let np = self.points.len();
+        let mut block = PointBlock {
+            v: Matrix3::zeros(),
+            g: Vector3::zeros(),
+            w: [Matrix6x3::zeros(); KF],
+            col: [0; KF],
+            n: 0,
+            used: 0,
+        };
+        let mut fresh = true;
+        for _ in 0..iterations {
+            stats.iterations += 1;
+            // --- Build and reduce the damped system. ---
+            for i in 0..nf {
+                for jb in 0..=i {
+                    self.s[i][jb] = Matrix6::zeros();
+                }
+                self.rhs[i] = Vector6::zeros();
+                self.grad[i] = Vector6::zeros();
+                self.damp[i] = Vector6::zeros();
+            }
+            let mut max_grad = T::zero();
+            for j in 0..np {
+                self.point_block(camera, j, robust, true, &mut block);
+                if block.used == 0 {
+                    continue;
+                }
+                for i in 0..3 {
+                    let a = math::abs(block.g[i]);
+                    if a > max_grad {
+                        max_grad = a;
+                    }
+                }
+                let Some(v_inv) = damped_inverse(&block.v, &tr) else {
+                    continue;
+                };
+                for a in 0..block.n {
+                    let ca = usize::from(block.col[a]);
+                    let va = block.w[a] * v_inv;
+                    self.rhs[ca] += va * block.g;
+                    for b in 0..block.n {
+                        let cb = usize::from(block.col[b]);
+                        if ca >= cb {
+                            self.s[ca][cb] -= va * block.w[b].transpose();
+                        }
+                    }
+                }
+            }
+            for c in 0..nf {
+                for i in 0..6 {
+                    let a = math::abs(self.grad[c][i]);
+                    if a > max_grad {
+                        max_grad = a;
+                    }
+                    let d = tr.damping(self.damp[c][i]);
+                    self.damp[c][i] = d;
+                    self.s[c][c][(i, i)] += d;
+                }
+                self.rhs[c] -= self.grad[c];
+            }
+            if fresh
+                && config.gradient_tolerance > T::zero()
+                && max_grad <= config.gradient_tolerance
+            {
+                stats.iterations -= 1;
+                return Termination::GradientTolerance;
+            }
+            // --- Solve, back-substitute, evaluate. ---
+            let solved = self.solve_reduced(nf);
+            let mut accepted = false;
+            if solved {
+                let (model, step_sq, x_sq) =
+                    self.apply_step(camera, robust, nf, &tr, &mut stats.points_skipped);
+                let new_cost = self.cost(camera, robust);
+                if config.parameter_tolerance > T::zero() {
+                    let tol = config.parameter_tolerance;
+                    if math::sqrt(step_sq) <= tol * (math::sqrt(x_sq) + tol) {
+                        self.restore(nf);
+                        return Termination::ParameterTolerance;
+                    }
+                }
+                if let Some(nc) = new_cost {
+                    if model > T::zero() && math::is_finite(nc) {
+                        let rho = (cost - nc) / model;
+                        if rho > T::lit(MIN_RELATIVE_DECREASE) {
+                            accepted = true;
+                            stats.accepted_steps += 1;
+                            tr.accept(rho);
+                            let decrease = cost - nc;
+                            cost = nc;
+                            if config.function_tolerance > T::zero()
+                                && decrease <= config.function_tolerance * cost
+                            {
+                                return Termination::FunctionTolerance;
+                            }
+                        }
+                    }
+                }
+                if !accepted {
+                    self.restore(nf);
+                }
+            }
+            fresh = accepted;
+            if !accepted && !tr.reject() {
+                return Termination::TrustRegionCollapsed;
+            }
+        }
+        Termination::Budget
+    }
+
+    /// Blocked Cholesky of `s` (lower blocks) and the solve `s·step = rhs`; `false` if `s` is
+    /// not positive definite.
+    fn solve_reduced(&mut self, nf: usize) -> bool {
+        for j in 0..nf {
+            let mut a = self.s[j][j];
+            for k in 0..j {
+                a -= self.s[j][k] * self.s[j][k].transpose();
+            }
+            let Some(ch) = a.cholesky() else {
+                return false;
+            };
+            let l = ch.l();
+            self.s[j][j] = l;
+            for i in (j + 1)..nf {
+                let mut b = self.s[i][j];
+                for k in 0..j {
+                    b -= self.s[i][k] * self.s[j][k].transpose();
+                }
+                // s[i][j] = b·L⁻ᵀ  ⇔  L·s[i][j]ᵀ = bᵀ.
+                let Some(x) = l.solve_lower_triangular(&b.transpose()) else {
+                    return false;
+                };
+                self.s[i][j] = x.transpose();
+            }
+        }
+        // Forward: L y = rhs.
+        for j in 0..nf {
+            let mut y = self.rhs[j];
+            for k in 0..j {
+                y -= self.s[j][k] * self.step[k];
+            }
+            let Some(y) = self.s[j][j].solve_lower_triangular(&y) else {
+                return false;
+            };
+            self.step[j] = y;
+        }
+        // Backward: Lᵀ x = y.
+        for j in (0..nf).rev() {
+            let mut y = self.step[j];
+            for i in (j + 1)..nf {
+                y -= self.s[i][j].transpose() * self.step[i];
+            }
+            let Some(x) = self.s[j][j].tr_solve_lower_triangular(&y) else {
+                return false;
+            };
+            self.step[j] = x;
+        }
+        self.step[..nf]
+            .iter()
+            .all(|v| v.iter().all(|&x| math::is_finite(x)))
+    }
+
+    /// Back-substitutes the points, applies the step to points and free poses (keeping
+    /// backups); returns the model decrease, `‖δ‖²` and `‖x‖²`.
+    fn apply_step(
+        &mut self,
+        camera: &StereoCamera<T>,
+        robust: bool,
+        nf: usize,
+        tr: &TrustRegion<T>,
+        points_skipped: &mut u32,
+    ) -> (T, T, T) {
+        let half = T::lit(0.5);
+        let mut model = T::zero();
+        let mut step_sq = T::zero();
+        let mut x_sq = T::zero();
+        let mut block = PointBlock {
+            v: Matrix3::zeros(),
+            g: Vector3::zeros(),
+            w: [Matrix6x3::zeros(); KF],
+            col: [0; KF],
+            n: 0,
+            used: 0,
+        };
+        // Points first: their blocks are linearised at the current (old) poses.
+        for j in 0..self.points.len() {
+            self.point_backup[j] = self.points[j];
+            x_sq += self.points[j].norm_squared();
+            self.point_block(camera, j, robust, false, &mut block);
+            if block.used == 0 {
+                continue;
+            }
+            let mut d = Vector3::zeros();
+            let mut v = block.v;
+            for i in 0..3 {
+                d[i] = tr.damping(v[(i, i)]);
+                v[(i, i)] += d[i];
+            }
+            let Some(ch) = v.cholesky() else {
+                *points_skipped += 1;
+                continue;
+            };
+            let mut b = -block.g;
+            for a in 0..block.n {
+                b -= block.w[a].transpose() * self.step[usize::from(block.col[a])];
+            }
+            let dp = ch.solve(&b);
+            model += (-block.g.dot(&dp) + dp.component_mul(&d).dot(&dp)) * half;
+            step_sq += dp.norm_squared();
+            self.points[j] += dp;
+        }
+        let mut c = 0;
+        for k in 0..self.keyframes.len() {
+            self.pose_backup[k] = self.keyframes[k].cam_from_world;
+            x_sq += self.keyframes[k].cam_from_world.trans.norm_squared();
+            if self.keyframes[k].fixed || c >= nf {
+                continue;
+            }
+            let dc = self.step[c];
+            model += (-self.grad[c].dot(&dc) + dc.component_mul(&self.damp[c]).dot(&dc)) * half;
+            step_sq += dc.norm_squared();
+            self.keyframes[k].cam_from_world = Se3::exp(&dc) * self.keyframes[k].cam_from_world;
+            c += 1;
+        }
+        (model, step_sq, x_sq)
+    }
+
+    fn restore(&mut self, _nf: usize) {
+        for j in 0..self.points.len() {
+            self.points[j] = self.point_backup[j];
+        }
+        for k in 0..self.keyframes.len() {
+            self.keyframes[k].cam_from_world = self.pose_backup[k];
+        }
+    }
+}
+
+/// `(V + D)⁻¹` of a point block, or `None` if not positive definite.
+fn damped_inverse<T: Real>(v: &Matrix3<T>, tr: &TrustRegion<T>) -> Option<Matrix3<T>> {
+    let mut a = *v;
+    for i in 0..3 {
+        a[(i, i)] += tr.damping(v[(i, i)]);
+    }
+    a.cholesky().map(|c| c.inverse())
+}
