@@ -134,6 +134,15 @@ macro_rules! define_preset {
             pub const MAX_MAP_POINTS: usize = $mp;
             /// Observations in the BA window (every window keyframe at its feature budget).
             pub const MAX_OBSERVATIONS: usize = WINDOW_KEYFRAMES * MAX_FEATURES;
+            /// Keyframe slots of the window BA: the window plus as many fixed older keyframes
+            /// that see window points (the most recent ones; more are left out).
+            pub const BA_KEYFRAMES: usize = 2 * WINDOW_KEYFRAMES;
+            /// Points the window BA holds (every map point may be a window point).
+            pub const BA_POINTS: usize = MAX_MAP_POINTS;
+            /// The sliding-window BA sized for this preset, in `f32` (the boards' precision;
+            /// see `crate::ba` for the f32-vs-f64 measurement).
+            pub type WindowBa =
+                crate::ba::WindowBa<f32, BA_KEYFRAMES, BA_POINTS, MAX_OBSERVATIONS>;
             /// Costmap grid width, cells.
             pub const COSTMAP_WIDTH: usize = div_ceil(WIDTH, COSTMAP_STRIDE);
             /// Costmap grid height, cells.
@@ -156,6 +165,7 @@ macro_rules! define_preset {
                 Component { name: "pyramid (right)", bytes: core::mem::size_of::<Pyramid>() },
                 Component { name: "model arena", bytes: MODEL_ARENA_BYTES },
                 Component { name: "costmap grid", bytes: COSTMAP_WIDTH * COSTMAP_HEIGHT },
+                Component { name: "window BA (f32)", bytes: core::mem::size_of::<WindowBa>() },
             ];
             /// Sum of [`COMPONENTS`], bytes.
             pub const STATE_BYTES: usize = total_bytes(COMPONENTS);

@@ -792,3 +792,309 @@ fn damped_inverse<T: Real>(v: &Matrix3<T>, tr: &TrustRegion<T>) -> Option<Matrix
     }
     a.cholesky().map(|c| c.inverse())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use std::boxed::Box;
+    use std::vec::Vec;
+
+    type Ba = WindowBa<f64, 8, 400, 3200>;
+
+    fn cam() -> StereoCamera<f64> {
+        StereoCamera::new(718.856, 718.856, 607.1928, 185.2157, 0.537_165).unwrap()
+    }
+
+    /// A forward-moving stereo rig (1 m per keyframe), points 4–40 m ahead.
+    struct Sim {
+        poses: Vec<Se3<f64>>,
+        points: Vec<Vector3<f64>>,
+        /// (kf, point, measurement, level, is_gross_outlier)
+        obs: Vec<(u16, u32, Measurement<f64>, u8, bool)>,
+    }
+
+    /// `outlier_frac` of the points are on a "moving object": every observation of them after
+    /// keyframe 0 is shifted by a consistent `shift_px` (a bias a kernel cannot average out).
+    fn simulate(
+        n_kf: usize,
+        n_pts: usize,
+        sigma_px: f64,
+        outlier_frac: f64,
+        shift_px: f64,
+        seed: u64,
+    ) -> Sim {
+        let c = cam();
+        let mut rng = Rng::new(seed);
+        let poses: Vec<Se3<f64>> = (0..n_kf)
+            .map(|k| {
+                let xi = Vector6::new(0.02 * k as f64, 0.0, -(k as f64), 0.0, 0.01 * k as f64, 0.0);
+                Se3::exp(&xi)
+            })
+            .collect();
+        let points: Vec<Vector3<f64>> = (0..n_pts)
+            .map(|_| {
+                Vector3::new(
+                    rng.uniform(-12.0, 12.0),
+                    rng.uniform(-3.0, 2.0),
+                    rng.uniform(4.0 + n_kf as f64, 40.0),
+                )
+            })
+            .collect();
+        let mut obs = Vec::new();
+        for (j, p) in points.iter().enumerate() {
+            let gross = (j as f64) < outlier_frac * n_pts as f64;
+            for (k, t) in poses.iter().enumerate() {
+                let Some(z) = c.project_stereo(&t.act(p)) else {
+                    continue;
+                };
+                if !(z.x > 0.0 && z.x < 1226.0 && z.y > 0.0 && z.y < 370.0) {
+                    continue;
+                }
+                let level = rng.below(4) as u8;
+                let s = sigma_px * 1.2f64.powi(i32::from(level));
+                let mut m = z + Vector3::new(rng.normal(), rng.normal(), rng.normal()) * s;
+                let bad = gross && k > 0;
+                if bad {
+                    m += Vector3::new(shift_px, 0.3 * shift_px, shift_px);
+                }
+                let meas = if j % 7 == 3 {
+                    Measurement::Mono { u: m.x, v: m.y }
+                } else {
+                    Measurement::Stereo {
+                        u_l: m.x,
+                        v: m.y,
+                        u_r: m.z,
+                    }
+                };
+                obs.push((k as u16, j as u32, meas, level, bad));
+            }
+        }
+        Sim { poses, points, obs }
+    }
+
+    /// Loads the simulation perturbed (poses 1.. by ~10 cm / 0.5°, points by ~20 cm), with
+    /// keyframe 0 fixed; `quality` gives each observation's q.
+    fn load(sim: &Sim, quality: impl Fn(bool) -> f64, seed: u64) -> Box<Ba> {
+        let mut rng = Rng::new(seed);
+        let mut ba = Box::new(Ba::new());
+        for (k, t) in sim.poses.iter().enumerate() {
+            let d = Vector6::from_fn(|i, _| rng.normal() * if i < 3 { 0.1 } else { 0.01 });
+            let init = if k == 0 { *t } else { Se3::exp(&d) * *t };
+            ba.add_keyframe(init, k == 0).unwrap();
+        }
+        for p in &sim.points {
+            let d = Vector3::from_fn(|_, _| rng.normal() * 0.2);
+            ba.add_point(p + d).unwrap();
+        }
+        for &(k, j, m, level, bad) in &sim.obs {
+            ba.add_observation(WindowObservation::new(k, j, m, level, quality(bad)))
+                .unwrap();
+        }
+        ba
+    }
+
+    fn pose_rms(ba: &Ba, sim: &Sim) -> f64 {
+        let e: f64 = ba
+            .keyframes()
+            .iter()
+            .zip(&sim.poses)
+            .map(|(k, t)| (k.cam_from_world.inverse().trans - t.inverse().trans).norm_squared())
+            .sum();
+        (e / sim.poses.len() as f64).sqrt()
+    }
+
+    #[test]
+    fn reaches_the_noise_floor() {
+        let sim = simulate(6, 300, 1.0, 0.0, 0.0, 3);
+        let mut ba = load(&sim, |_| 1.0, 4);
+        let stats = ba.solve(&cam(), &WindowConfig::converge(100)).unwrap();
+        // The cost at the true values: the optimum must be at or below it, and not far below
+        // (E[½Σe²] at the truth is ½·dof; the fit removes about ½·params of it).
+        let mut truth = load(&sim, |_| 1.0, 4);
+        for (k, t) in truth.keyframes.iter_mut().zip(&sim.poses) {
+            k.cam_from_world = *t;
+        }
+        for (p, q) in truth.points.iter_mut().zip(&sim.points) {
+            *p = *q;
+        }
+        let at_truth = truth.cost(&cam(), true).unwrap();
+        let dof: f64 = sim.obs.iter().map(|o| f64::from(o.2.dof())).sum();
+        let params = 6.0 * 5.0 + 3.0 * 300.0;
+        assert!(
+            stats.final_cost <= at_truth,
+            "{} > {at_truth}",
+            stats.final_cost
+        );
+        let expected = 0.5 * (dof - params);
+        assert!(
+            (stats.final_cost - expected).abs() < 0.1 * expected,
+            "final {} vs expected {expected} (truth {at_truth})",
+            stats.final_cost
+        );
+        assert_ne!(stats.termination, Termination::Budget);
+        assert!(
+            pose_rms(&ba, &sim) < 0.02,
+            "pose rms {}",
+            pose_rms(&ba, &sim)
+        );
+        // Fixed keyframe untouched.
+        assert_eq!(ba.keyframes()[0].cam_from_world, sim.poses[0]);
+        // Default ORB-SLAM2 schedule gets there too, and flags few inliers as outliers.
+        let mut orb = load(&sim, |_| 1.0, 4);
+        let s2 = orb.solve(&cam(), &WindowConfig::default()).unwrap();
+        assert_eq!(s2.iterations, ROBUST_ITERATIONS + FINAL_ITERATIONS);
+        assert!(
+            pose_rms(&orb, &sim) < 0.02,
+            "pose rms {}",
+            pose_rms(&orb, &sim)
+        );
+        assert!(
+            (s2.outliers as usize) < sim.obs.len() / 15,
+            "{} outliers",
+            s2.outliers
+        );
+    }
+
+    #[test]
+    fn per_observation_delta_beats_uniform_delta_on_gross_outliers() {
+        // 20 % of the points sit on a "moving object" (consistent 8 px bias after keyframe 0).
+        let sim = simulate(6, 300, 1.0, 0.2, 8.0, 9);
+        // The noise floor: the same problem without the biased observations' bias.
+        let clean_sim = simulate(6, 300, 1.0, 0.0, 0.0, 9);
+        let mut clean = load(&clean_sim, |_| 1.0, 10);
+        clean.solve(&cam(), &WindowConfig::converge(100)).unwrap();
+        let floor = pose_rms(&clean, &clean_sim);
+        for config in [WindowConfig::converge(100), WindowConfig::default()] {
+            let mut uniform = load(&sim, |_| 1.0, 10);
+            uniform.solve(&cam(), &config).unwrap();
+            // The costmap says those regions are unreliable: q = 0.05 there.
+            let mut informed = load(&sim, |bad| if bad { 0.05 } else { 1.0 }, 10);
+            informed.solve(&cam(), &config).unwrap();
+            let (eu, ei) = (pose_rms(&uniform, &sim), pose_rms(&informed, &sim));
+            assert!(
+                ei < 0.8 * eu,
+                "per-observation δ {ei} vs uniform {eu} ({config:?})"
+            );
+            assert!(
+                ei < 1.1 * floor,
+                "per-observation δ {ei} vs noise floor {floor}"
+            );
+        }
+    }
+
+    #[test]
+    fn f32_solves_like_f64() {
+        let sim = simulate(5, 200, 1.0, 0.0, 0.0, 21);
+        let mut b64 = load(&sim, |_| 1.0, 22);
+        let s64 = b64.solve(&cam(), &WindowConfig::default()).unwrap();
+        let mut b32: Box<WindowBa<f32, 8, 400, 3200>> = Box::new(WindowBa::new());
+        for k in b64
+            .keyframes
+            .iter()
+            .zip(load(&sim, |_| 1.0, 22).keyframes.iter())
+        {
+            b32.add_keyframe(k.1.cam_from_world.cast(), k.1.fixed)
+                .unwrap();
+        }
+        for p in load(&sim, |_| 1.0, 22).points.iter() {
+            b32.add_point(p.cast()).unwrap();
+        }
+        for o in b64.observations() {
+            b32.add_observation(WindowObservation {
+                keyframe: o.keyframe,
+                point: o.point,
+                measurement: o.measurement.cast(),
+                inv_sigma2: o.inv_sigma2 as f32,
+                huber_delta: o.huber_delta as f32,
+            })
+            .unwrap();
+        }
+        let s32 = b32.solve(&cam().cast(), &WindowConfig::default()).unwrap();
+        assert!((s32.final_cost - s64.final_cost).abs() < 1e-3 * s64.final_cost);
+        for (a, b) in b32.keyframes().iter().zip(b64.keyframes()) {
+            let d = a.cam_from_world.cast::<f64>().trans - b.cam_from_world.trans;
+            assert!(d.norm() < 1e-3, "{d:?}");
+        }
+    }
+
+    #[test]
+    fn degenerate_inputs_never_panic() {
+        let c = cam();
+        let cfg = WindowConfig::default();
+        let mut ba: Box<WindowBa<f32, 4, 8, 16>> = Box::new(WindowBa::new());
+        // No observations.
+        assert_eq!(
+            ba.solve(&c.cast(), &cfg).unwrap_err(),
+            BaError::NoObservations
+        );
+        // Bad inputs are refused at the boundary.
+        assert!(ba
+            .add_keyframe(Se3::exp(&Vector6::from_element(f32::NAN)), false)
+            .is_err());
+        assert!(ba.add_point(Vector3::new(0.0, f32::NAN, 1.0)).is_err());
+        let k = ba.add_keyframe(Se3::identity(), false).unwrap();
+        let p = ba.add_point(Vector3::new(0.0, 0.0, -5.0)).unwrap();
+        let m = Measurement::Stereo {
+            u_l: 600.0f32,
+            v: 180.0,
+            u_r: 590.0,
+        };
+        assert_eq!(
+            ba.add_observation(WindowObservation::new(k, 7, m, 0, 1.0))
+                .unwrap_err(),
+            BaError::IndexOutOfRange { index: 0 }
+        );
+        let nan = Measurement::Mono {
+            u: f32::NAN,
+            v: 1.0,
+        };
+        assert!(matches!(
+            ba.add_observation(WindowObservation::new(k, p, nan, 0, 1.0)),
+            Err(BaError::NotFinite { .. })
+        ));
+        let mut neg = WindowObservation::new(k, p, m, 0, 1.0);
+        neg.inv_sigma2 = -1.0;
+        assert!(matches!(
+            ba.add_observation(neg),
+            Err(BaError::InvalidWeight { .. })
+        ));
+        // Only a point behind the camera.
+        ba.add_observation(WindowObservation::new(k, p, m, 0, 1.0))
+            .unwrap();
+        assert_eq!(
+            ba.solve(&c.cast(), &cfg).unwrap_err(),
+            BaError::NoObservations
+        );
+        assert_eq!(ba.outliers(), &[true]);
+        // Capacity: a second observation of the same point by the same keyframe is fine, but
+        // more than KF observations of one point are refused; the table itself is bounded.
+        for _ in 0..4 {
+            ba.add_observation(WindowObservation::new(k, p, m, 0, 1.0))
+                .unwrap();
+        }
+        assert_eq!(
+            ba.solve(&c.cast(), &cfg).unwrap_err(),
+            BaError::TooManyObservationsOfPoint { point: 0 }
+        );
+        ba.clear();
+        // All outliers with q = 0 (zero weight) and everything fixed: a no-op, not a panic.
+        let k0 = ba.add_keyframe(Se3::identity(), true).unwrap();
+        let k1 = ba.add_keyframe(Se3::identity(), false).unwrap();
+        let q = ba.add_point(Vector3::new(0.5, 0.2, 10.0)).unwrap();
+        for kf in [k0, k1] {
+            ba.add_observation(WindowObservation::new(kf, q, m, 0, 0.0))
+                .unwrap();
+        }
+        let before = (ba.keyframes()[1], ba.points()[0]);
+        let s = ba.solve(&c.cast(), &cfg).unwrap();
+        assert_eq!((ba.keyframes()[1], ba.points()[0]), before);
+        assert_eq!(s.outliers, 2);
+        assert!(s.final_cost.is_finite());
+        // Capacity of the observation table.
+        for i in 0..16 {
+            let r = ba.add_observation(WindowObservation::new(k0, q, m, 0, 1.0));
+            assert_eq!(r.is_ok(), i < 14, "{i}");
+        }
+    }
+}
