@@ -877,7 +877,7 @@ mod tests {
     /// keyframe 0 fixed; `quality` gives each observation's q.
     fn load(sim: &Sim, quality: impl Fn(bool) -> f64, seed: u64) -> Box<Ba> {
         let mut rng = Rng::new(seed);
-        let mut ba = Box::new(Ba::new());
+        let mut ba: Box<Ba> = Box::default();
         for (k, t) in sim.poses.iter().enumerate() {
             let d = Vector6::from_fn(|i, _| rng.normal() * if i < 3 { 0.1 } else { 0.01 });
             let init = if k == 0 { *t } else { Se3::exp(&d) * *t };
@@ -988,7 +988,7 @@ mod tests {
         let sim = simulate(5, 200, 1.0, 0.0, 0.0, 21);
         let mut b64 = load(&sim, |_| 1.0, 22);
         let s64 = b64.solve(&cam(), &WindowConfig::default()).unwrap();
-        let mut b32: Box<WindowBa<f32, 8, 400, 3200>> = Box::new(WindowBa::new());
+        let mut b32: Box<WindowBa<f32, 8, 400, 3200>> = Box::default();
         for k in b64
             .keyframes
             .iter()
@@ -1022,7 +1022,7 @@ mod tests {
     fn degenerate_inputs_never_panic() {
         let c = cam();
         let cfg = WindowConfig::default();
-        let mut ba: Box<WindowBa<f32, 4, 8, 16>> = Box::new(WindowBa::new());
+        let mut ba: Box<WindowBa<f32, 4, 8, 16>> = Box::default();
         // No observations.
         assert_eq!(
             ba.solve(&c.cast(), &cfg).unwrap_err(),
