@@ -8,12 +8,16 @@
 //!
 //! | preset | image | target | features | window | map points |
 //! |---|---|---|---|---|---|
-//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 500 | 5 | 1500 |
+//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 400 | 4 | 800 |
 //! | `Vga` | 640×480 | Cortex-A | 1200 | 7 | 5000 |
 //! | `Kitti` | 1241×376 | Cortex-A | 2000 | 10 | 10000 |
 //!
 //! `STATE_BYTES` of a preset is the sum of its [`Component`]s; for `Qvga` a compile-time
 //! assertion checks that the state plus the reserved stack fits the 1 MiB budget.
+//!
+//! `Qvga` was 500 features / 5 keyframes / 1500 points; with the tracker and the window BA in
+//! the state that came to 1.18 MiB, so it is 400 / 4 / 800 (the map holds two keyframes' worth
+//! of stereo points per window keyframe). The two 8-level pyramids (465 KiB) dominate.
 
 use crate::pyramid::{self, MAX_LEVELS};
 
@@ -134,6 +138,15 @@ macro_rules! define_preset {
             pub const MAX_MAP_POINTS: usize = $mp;
             /// Observations in the BA window (every window keyframe at its feature budget).
             pub const MAX_OBSERVATIONS: usize = WINDOW_KEYFRAMES * MAX_FEATURES;
+            /// Keyframe slots of the window BA: the window plus as many fixed older keyframes
+            /// that see window points (the most recent ones; more are left out).
+            pub const BA_KEYFRAMES: usize = 2 * WINDOW_KEYFRAMES;
+            /// Points the window BA holds (every map point may be a window point).
+            pub const BA_POINTS: usize = MAX_MAP_POINTS;
+            /// The sliding-window BA sized for this preset, in `f32` (the boards' precision;
+            /// see `crate::ba` for the f32-vs-f64 measurement).
+            pub type WindowBa =
+                crate::ba::WindowBa<f32, BA_KEYFRAMES, BA_POINTS, MAX_OBSERVATIONS>;
             /// Costmap grid width, cells.
             pub const COSTMAP_WIDTH: usize = div_ceil(WIDTH, COSTMAP_STRIDE);
             /// Costmap grid height, cells.
@@ -184,6 +197,7 @@ macro_rules! define_preset {
                 Component { name: Tracker::MEMORY[2].0, bytes: Tracker::MEMORY[2].1 },
                 Component { name: Tracker::MEMORY[3].0, bytes: Tracker::MEMORY[3].1 },
                 Component { name: Tracker::MEMORY[4].0, bytes: Tracker::MEMORY[4].1 },
+                Component { name: "window BA (f32)", bytes: core::mem::size_of::<WindowBa>() },
             ];
             /// Sum of [`COMPONENTS`], bytes.
             pub const STATE_BYTES: usize = total_bytes(COMPONENTS);
@@ -213,8 +227,8 @@ macro_rules! define_preset {
 define_preset!(
     /// 320×240 on a Cortex-M7 with 1 MiB of SRAM.
     qvga, "qvga",
-    width: 320, height: 240, features: 500, window: 5,
-    map_points: 1500, arena: 96 * 1024, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
+    width: 320, height: 240, features: 400, window: 4,
+    map_points: 800, arena: 96 * 1024, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
 );
 define_preset!(
     /// 640×480 (EuRoC-class cameras) on a Cortex-A board.

@@ -1,20 +1,21 @@
-//! The current stereo frame as the tracker sees it: keypoints, descriptors, stereo depth, and a
-//! cell grid that finds the keypoints near a pixel.
+//! The current stereo frame as the tracker sees it: keypoints with stereo depth and cost, and a
+//! cell grid that finds the keypoints near a pixel. Descriptors are not copied: they stay in the
+//! extractor's feature set (same indices) and are passed to the tracker with the frame.
 //!
 //! Invariants: `len() ≤ F`; every keypoint lies inside `0..width × 0..height` of level 0; the grid
 //! index is a permutation of `0..len()` grouped by cell (CSR layout, `cell_start` ascending), so a
 //! window query visits each keypoint at most once and in ascending index order (deterministic).
 //! Capacity: `F` keypoints (the preset's `MAX_FEATURES`); pushing more returns the feature back.
 
-/// Descriptor bytes (256-bit rBRIEF).
-pub const DESC_BYTES: usize = 32;
-/// A binary descriptor.
-pub type Desc = [u8; DESC_BYTES];
+pub use crate::matcher::hamming;
+/// A binary descriptor (256-bit rBRIEF).
+pub type Desc = crate::orb::Descriptor;
 
-/// Grid columns over the image (ORB-SLAM2 `FRAME_GRID_COLS`).
-pub const GRID_COLS: usize = 64;
-/// Grid rows over the image (ORB-SLAM2 `FRAME_GRID_ROWS`).
-pub const GRID_ROWS: usize = 48;
+/// Grid columns over the image (ORB-SLAM2 uses 64 × 48 at 640 × 480; 48 × 36 keeps cells near
+/// the search window's size at QVGA and VGA and halves the index).
+pub const GRID_COLS: usize = 48;
+/// Grid rows over the image.
+pub const GRID_ROWS: usize = 36;
 const GRID_CELLS: usize = GRID_COLS * GRID_ROWS;
 
 /// One left-image keypoint with its stereo measurement.
@@ -26,8 +27,8 @@ pub struct Feature {
     pub y: f32,
     /// Pyramid level it was detected at.
     pub level: u8,
-    /// Orientation, radians (for the rotation-consistency check).
-    pub angle: f32,
+    /// Orientation, degrees in `[0, 360)` (for the rotation-consistency check).
+    pub angle_deg: f32,
     /// Right-image x of the stereo match, or negative when there is none.
     pub u_r: f32,
     /// Depth from the stereo match, metres (0 when there is none).
@@ -48,7 +49,7 @@ const EMPTY: Feature = Feature {
     x: 0.0,
     y: 0.0,
     level: 0,
-    angle: 0.0,
+    angle_deg: 0.0,
     u_r: -1.0,
     depth_m: 0.0,
     cost: 0,
@@ -60,7 +61,6 @@ pub struct Frame<const F: usize> {
     width: usize,
     height: usize,
     features: [Feature; F],
-    descs: [Desc; F],
     cell_start: [u16; GRID_CELLS + 1],
     cell_index: [u16; F],
 }
@@ -84,7 +84,6 @@ impl<const F: usize> Frame<F> {
             width: 1,
             height: 1,
             features: [EMPTY; F],
-            descs: [[0; DESC_BYTES]; F],
             cell_start: [0; GRID_CELLS + 1],
             cell_index: [0; F],
         }
@@ -100,7 +99,7 @@ impl<const F: usize> Frame<F> {
 
     /// Adds a feature; hands it back when the frame is full or the feature lies outside the
     /// image (or is not finite).
-    pub fn push(&mut self, f: Feature, d: Desc) -> Result<(), (Feature, Desc)> {
+    pub fn push(&mut self, f: Feature) -> Result<(), Feature> {
         let inside = f.x >= 0.0
             && f.y >= 0.0
             && f.x < self.width as f32
@@ -108,10 +107,9 @@ impl<const F: usize> Frame<F> {
             && f.depth_m.is_finite()
             && f.u_r.is_finite();
         if self.len >= F || !inside {
-            return Err((f, d));
+            return Err(f);
         }
         self.features[self.len] = f;
-        self.descs[self.len] = d;
         self.len += 1;
         Ok(())
     }
@@ -144,11 +142,6 @@ impl<const F: usize> Frame<F> {
     #[inline]
     pub fn features_mut(&mut self) -> &mut [Feature] {
         &mut self.features[..self.len]
-    }
-    /// The descriptors (same order as the features).
-    #[inline]
-    pub fn descs(&self) -> &[Desc] {
-        &self.descs[..self.len]
     }
     /// Number of features with stereo depth.
     pub fn stereo_count(&self) -> usize {
@@ -190,7 +183,7 @@ impl<const F: usize> Frame<F> {
         radius: f32,
         min_level: u8,
         max_level: u8,
-        mut visit: impl FnMut(usize, &Feature, &Desc),
+        mut visit: impl FnMut(usize, &Feature),
     ) {
         if !(radius >= 0.0) || !x.is_finite() || !y.is_finite() {
             return;
@@ -215,25 +208,11 @@ impl<const F: usize> Frame<F> {
                     if (f.x - x).abs() > radius || (f.y - y).abs() > radius {
                         continue;
                     }
-                    visit(i, f, &self.descs[i]);
+                    visit(i, f);
                 }
             }
         }
     }
-}
-
-/// Hamming distance of two descriptors (bits that differ, 0..=256).
-#[inline]
-pub fn hamming(a: &Desc, b: &Desc) -> u32 {
-    let mut d = 0;
-    for k in 0..DESC_BYTES / 8 {
-        let mut x = [0u8; 8];
-        let mut y = [0u8; 8];
-        x.copy_from_slice(&a[8 * k..8 * k + 8]);
-        y.copy_from_slice(&b[8 * k..8 * k + 8]);
-        d += (u64::from_le_bytes(x) ^ u64::from_le_bytes(y)).count_ones();
-    }
-    d
 }
 
 #[cfg(test)]
@@ -256,13 +235,13 @@ mod tests {
         for i in 0..60 {
             let x = (i * 37 % 320) as f32 + 0.5;
             let y = (i * 53 % 240) as f32 + 0.25;
-            f.push(feat(x, y, (i % 3) as u8), [i as u8; 32]).unwrap();
+            f.push(feat(x, y, (i % 3) as u8)).unwrap();
         }
-        assert!(f.push(feat(400.0, 1.0, 0), [0; 32]).is_err());
+        assert!(f.push(feat(400.0, 1.0, 0)).is_err());
         f.build_grid();
         for (qx, qy, r) in [(100.0, 100.0, 30.0), (0.0, 0.0, 15.0), (319.0, 239.0, 60.0)] {
             let mut got = std::vec::Vec::new();
-            f.for_each_near(qx, qy, r, 1, 2, |i, _, _| got.push(i));
+            f.for_each_near(qx, qy, r, 1, 2, |i, _| got.push(i));
             got.sort();
             let want: std::vec::Vec<usize> = (0..f.len())
                 .filter(|&i| {
@@ -278,19 +257,8 @@ mod tests {
     fn full_frame_hands_back() {
         let mut f = Frame::<2>::new();
         f.clear(10, 10);
-        f.push(feat(1.0, 1.0, 0), [0; 32]).unwrap();
-        f.push(feat(2.0, 1.0, 0), [0; 32]).unwrap();
-        assert!(f.push(feat(3.0, 1.0, 0), [0; 32]).is_err());
-    }
-
-    #[test]
-    fn hamming_counts_bits() {
-        let a = [0u8; 32];
-        let mut b = [0u8; 32];
-        b[0] = 0b1011;
-        b[31] = 0x80;
-        assert_eq!(hamming(&a, &b), 4);
-        assert_eq!(hamming(&b, &b), 0);
-        assert_eq!(hamming(&[0xff; 32], &a), 256);
+        f.push(feat(1.0, 1.0, 0)).unwrap();
+        f.push(feat(2.0, 1.0, 0)).unwrap();
+        assert!(f.push(feat(3.0, 1.0, 0)).is_err());
     }
 }

@@ -26,18 +26,18 @@ pub const NO_POINT: u16 = u16::MAX;
 pub struct MapPoint {
     /// Position in the world frame, metres.
     pub pos_w: Vector3<f32>,
-    /// Mean unit viewing direction (from the observing cameras to the point), world frame.
-    pub normal_w: Vector3<f32>,
+    /// Mean unit viewing direction (from the observing cameras to the point), world frame,
+    /// quantised to `i8` per axis (×127; the viewing-angle check needs ~1 % precision).
+    pub normal_q: [i8; 3],
     /// Descriptor (of the observation that created it).
     pub desc: Desc,
-    /// Largest distance at which it can be matched (ORB-SLAM2 `mfMaxDistance`), metres.
+    /// Largest distance at which it can be matched (ORB-SLAM2 `mfMaxDistance`), metres; the
+    /// smallest (`mfMinDistance`) is this over `scale^(levels−1)`.
     pub max_dist_m: f32,
-    /// Smallest distance (ORB-SLAM2 `mfMinDistance`), metres.
-    pub min_dist_m: f32,
-    /// Frames in which it was projected inside the image (ORB-SLAM2 `mnVisible`).
-    pub visible: u32,
-    /// Frames in which it was matched as an inlier (ORB-SLAM2 `mnFound`).
-    pub found: u32,
+    /// Frames in which it was projected inside the image (ORB-SLAM2 `mnVisible`; saturates).
+    pub visible: u16,
+    /// Frames in which it was matched as an inlier (ORB-SLAM2 `mnFound`; saturates).
+    pub found: u16,
     /// Window keyframes that observe it.
     pub n_obs: u8,
     /// Sequence number of the keyframe that created it.
@@ -51,12 +51,30 @@ pub struct MapPoint {
 }
 
 impl MapPoint {
+    /// The viewing direction (unit up to quantisation).
+    #[inline]
+    pub fn normal(&self) -> Vector3<f32> {
+        let k = 1.0 / 127.0;
+        Vector3::new(
+            f32::from(self.normal_q[0]) * k,
+            f32::from(self.normal_q[1]) * k,
+            f32::from(self.normal_q[2]) * k,
+        )
+    }
+
+    /// Sets the viewing direction from a unit vector.
+    #[inline]
+    pub fn set_normal(&mut self, n: &Vector3<f32>) {
+        let q = |v: f32| crate::math::round_to_i32(crate::math::clamp(v, -1.0, 1.0) * 127.0) as i8;
+        self.normal_q = [q(n.x), q(n.y), q(n.z)];
+    }
+
     /// `found / visible` (1 when never visible).
     pub fn found_ratio(&self) -> f32 {
         if self.visible == 0 {
             1.0
         } else {
-            self.found as f32 / self.visible as f32
+            f32::from(self.found) / f32::from(self.visible)
         }
     }
 
@@ -78,10 +96,9 @@ impl MapPoint {
 
 const EMPTY: MapPoint = MapPoint {
     pos_w: Vector3::new(0.0, 0.0, 0.0),
-    normal_w: Vector3::new(0.0, 0.0, 1.0),
+    normal_q: [0, 0, 127],
     desc: [0; 32],
     max_dist_m: 0.0,
-    min_dist_m: 0.0,
     visible: 0,
     found: 0,
     n_obs: 0,

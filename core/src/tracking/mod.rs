@@ -7,9 +7,8 @@
 //!    every keypoint with stereo depth becomes a map point and the frame the first keyframe. The
 //!    pose continues the trajectory from the last pose (identity at the start).
 //! 2. **Predict** with a constant-velocity model: `T_pred = V·T_last`, `V = T_last·T_prev⁻¹`.
-//! 3. **Motion search**: the last frame's matched points (and its close stereo points not in the
-//!    map, ORB-SLAM2's temporary "visual odometry" points) are projected with `T_pred` and
-//!    matched within `search_radius_px · scale(level)` (7 px for stereo), at levels ±1, Hamming
+//! 3. **Motion search**: the last frame's matched map points are projected with `T_pred` and
+//!    matched (with the point's descriptor, as ORB-SLAM2) within `search_radius_px · scale(level)` (7 px for stereo), at levels ±1, Hamming
 //!    ≤ `TH_HIGH`, with the rotation-consistency histogram; fewer than 20 matches doubles the
 //!    radius; a second failure retries from the last pose without velocity; fewer than 20
 //!    matches then is a loss. Pose-only optimisation must keep ≥ 10 map inliers.
@@ -48,13 +47,12 @@ use crate::math;
 use crate::pyramid::Scales;
 use frame::{hamming, Desc, Frame};
 use map::{MapPoint, MapPoints, NO_POINT};
-use nalgebra::Vector3;
 use pose::{optimize_pose, PoseObs, PoseOut};
 pub use report::{Counts, FeatureRecord, FrameReport, Status};
 use window::{KfObs, Window};
 
 /// Descriptor distance accepted by projection searches (ORB-SLAM2 `ORBmatcher::TH_HIGH`).
-pub const TH_HIGH: u32 = 100;
+pub use crate::matcher::TH_HIGH;
 /// Search radius of the motion-model search, px at level 0 (ORB-SLAM2 stereo `th = 7`).
 pub const SEARCH_RADIUS_PX: f32 = 7.0;
 /// Motion-search matches below which the radius is doubled, and below which tracking fails
@@ -107,10 +105,6 @@ pub const CULL_AGE_KF: u32 = 2;
 pub const CULL_MAX_OBS: u8 = 1;
 /// Points older than this many keyframes are no longer culled (ORB-SLAM2 `>= 3`).
 pub const CULL_RECENT_KF: u32 = 3;
-/// Bins of the rotation-consistency histogram (ORB-SLAM2 `HISTO_LENGTH`).
-pub const HISTO_LENGTH: usize = 30;
-/// A histogram bin survives when it has at least this fraction of the largest (ORB-SLAM2 0.1).
-pub const HISTO_MIN_RATIO: f32 = 0.1;
 
 /// Tracker settings. Defaults are ORB-SLAM2's stereo settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -199,6 +193,8 @@ pub enum TrackError {
     CostmapMismatch,
     /// Feature extraction or stereo matching failed.
     Frontend,
+    /// Fewer descriptors than features were given.
+    MissingDescriptors,
 }
 
 impl core::fmt::Display for TrackError {
@@ -217,6 +213,7 @@ impl core::fmt::Display for TrackError {
             }
             Self::CostmapMismatch => write!(f, "costmap grid does not cover the image"),
             Self::Frontend => write!(f, "feature extraction failed"),
+            Self::MissingDescriptors => write!(f, "fewer descriptors than features"),
         }
     }
 }
@@ -274,26 +271,21 @@ impl Probe for NoProbe {
     fn enter(&mut self, _stage: Stage) {}
 }
 
-/// Marker in match tables: a match to a last-frame "visual odometry" point (not in the map).
-const VO_POINT: u16 = u16::MAX - 1;
-
-/// A point of the last frame, kept for the motion-model search.
+/// A matched point of the last frame, kept for the motion-model search.
 #[derive(Clone, Copy, Debug)]
 struct LastPoint {
-    p_w: Vector3<f32>,
-    desc: Desc,
-    level: u8,
-    angle: f32,
-    /// Map point id, or [`VO_POINT`].
+    /// Map point id.
     point: u16,
+    /// Level of the keypoint it was matched to.
+    level: u8,
+    /// Orientation of that keypoint, degrees.
+    angle_deg: f32,
 }
 
 const EMPTY_LAST: LastPoint = LastPoint {
-    p_w: Vector3::new(0.0, 0.0, 0.0),
-    desc: [0; 32],
-    level: 0,
-    angle: 0.0,
     point: NO_POINT,
+    level: 0,
+    angle_deg: 0.0,
 };
 
 /// The stereo tracker with `F` features per frame, `M` map points and `W` window keyframes.
@@ -306,13 +298,11 @@ pub struct Tracker<const F: usize, const M: usize, const W: usize> {
     map: MapPoints<M>,
     window: Window<F, W>,
     report: FrameReport<F>,
-    /// Per current feature: matched map point id, [`VO_POINT`] or [`NO_POINT`].
+    /// Per current feature: matched map point id or [`NO_POINT`].
     match_id: [u16; F],
-    /// Per current feature: world position of its match.
-    match_pw: [Vector3<f32>; F],
     /// Per current feature: rotation bin of its motion-search match.
     match_bin: [u8; F],
-    /// Pose optimisation scratch: observations and the feature each came from.
+    /// Pose optimisation scratch: observations, the feature each came from, outputs.
     pose_obs: [PoseObs; F],
     pose_src: [u16; F],
     pose_out: [PoseOut; F],
@@ -325,7 +315,6 @@ pub struct Tracker<const F: usize, const M: usize, const W: usize> {
     initialized: bool,
     frame_index: u32,
     last_t_ns: Option<i64>,
-    ref_tracked: usize,
     stats: Stats,
 }
 
@@ -336,6 +325,11 @@ fn q_of(cost: u8, use_cost: bool) -> f32 {
     } else {
         1.0
     }
+}
+
+#[inline]
+fn is_match(id: u16) -> bool {
+    id != NO_POINT
 }
 
 impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
@@ -367,8 +361,8 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         Ok(t)
     }
 
-    /// An unconfigured tracker (a `const fn` for `static` placement; call
-    /// [`Tracker::reconfigure`] before use — until then it uses a unit camera).
+    /// An unconfigured tracker with the default configuration for `F` features (a `const fn`
+    /// for `static` placement; [`Tracker::reconfigure`] sets another camera or configuration).
     pub const fn empty(cam: StereoCamera<f32>) -> Self {
         Self {
             cam,
@@ -380,16 +374,8 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             window: Window::new(),
             report: FrameReport::new(),
             match_id: [NO_POINT; F],
-            match_pw: [Vector3::new(0.0, 0.0, 0.0); F],
             match_bin: [0; F],
-            pose_obs: [PoseObs {
-                p_w: Vector3::new(0.0, 0.0, 0.0),
-                u: 0.0,
-                v: 0.0,
-                u_r: -1.0,
-                inv_sigma2: 1.0,
-                q: 1.0,
-            }; F],
+            pose_obs: [pose::EMPTY_OBS; F],
             pose_src: [0; F],
             pose_out: [PoseOut {
                 chi2: 0.0,
@@ -403,7 +389,6 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             initialized: false,
             frame_index: 0,
             last_t_ns: None,
-            ref_tracked: 0,
             stats: Stats {
                 frames: 0,
                 posed: 0,
@@ -503,30 +488,34 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         }
     }
 
-    /// Tracks the features already in [`Tracker::frame_mut`] (keypoints, descriptors, stereo,
-    /// costs; the grid is rebuilt here). `use_cost` scales each observation's Huber threshold by
-    /// the quality of its cost (the introspective mode).
+    /// Tracks the features already in [`Tracker::frame_mut`] (keypoints, stereo, costs; the grid
+    /// is rebuilt here), whose descriptors are `descs` (same indices). `use_cost` scales each
+    /// observation's Huber threshold by the quality of its cost (the introspective mode).
     pub fn track_frame(
         &mut self,
+        descs: &[Desc],
         t_ns: i64,
         use_cost: bool,
         probe: &mut dyn Probe,
     ) -> Result<&FrameReport<F>, TrackError> {
         self.check_time(t_ns)?;
+        let n = self.frame.len();
+        let Some(descs) = descs.get(..n) else {
+            return Err(TrackError::MissingDescriptors);
+        };
         self.last_t_ns = Some(t_ns);
         let fi = self.frame_index;
         self.frame_index = self.frame_index.wrapping_add(1);
         self.stats.frames += 1;
         self.report.reset(fi, t_ns);
         self.frame.build_grid();
-        let n = self.frame.len();
         self.match_id[..n].fill(NO_POINT);
         self.report.counts.features = n as u32;
         self.report.counts.stereo = self.frame.stereo_count() as u32;
 
         if self.initialized {
             probe.enter(Stage::Motion);
-            match self.track_with_map(fi, use_cost, probe) {
+            match self.track_with_map(descs, fi, use_cost, probe) {
                 Some(pose) => {
                     self.report.status = Status::Ok;
                     self.report.cam_from_world = Some(pose);
@@ -534,10 +523,10 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
                     self.last_pose = pose;
                     probe.enter(Stage::Keyframe);
                     if self.need_keyframe() {
-                        self.insert_keyframe(fi, &pose);
+                        self.insert_keyframe(descs, fi, &pose);
                         self.report.keyframe = true;
                         probe.enter(Stage::Ba);
-                        self.run_ba();
+                        self.run_ba(use_cost);
                     }
                 }
                 None => {
@@ -557,7 +546,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             self.report.counts.inliers = 0;
             self.report.len_reset();
             probe.enter(Stage::Keyframe);
-            if self.initialize(fi) {
+            if self.initialize(descs, fi) {
                 self.report.status = Status::Initialized;
                 self.report.cam_from_world = Some(self.last_pose);
                 self.report.keyframe = true;
@@ -574,25 +563,17 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
     }
 
     /// Stereo initialisation from the current frame at `self.last_pose`.
-    fn initialize(&mut self, fi: u32) -> bool {
+    fn initialize(&mut self, descs: &[Desc], fi: u32) -> bool {
         if self.frame.len() < self.config.init_min_features.max(1) {
             return false;
         }
         self.map.clear();
         self.window.clear();
         let pose = self.last_pose;
-        let seq = {
-            let kf = self.window.push(fi, pose);
-            kf.seq
-        };
-        let n = self.frame.len();
+        let seq = self.window.push(fi, pose).seq;
         let mut made = 0u32;
-        for i in 0..n {
-            let f = self.frame.features()[i];
-            if !f.has_depth() {
-                continue;
-            }
-            if self.create_point(i, &pose, seq) {
+        for i in 0..self.frame.len() {
+            if self.frame.features()[i].has_depth() && self.create_point(descs, i, &pose, seq) {
                 made += 1;
             }
         }
@@ -604,15 +585,19 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         self.stats.keyframes += 1;
         self.initialized = true;
         self.velocity = None;
-        self.ref_tracked = made as usize;
         true
     }
 
-    /// Makes a map point from stereo feature `i` seen at `pose` and adds the observation to the
-    /// newest keyframe (`seq`). Returns whether it was made.
-    fn create_point(&mut self, i: usize, cam_from_world: &Se3<f32>, seq: u32) -> bool {
+    /// Makes a map point from stereo feature `i` seen at `cam_from_world` and adds the
+    /// observation to the newest keyframe (`seq`). Returns whether it was made.
+    fn create_point(
+        &mut self,
+        descs: &[Desc],
+        i: usize,
+        cam_from_world: &Se3<f32>,
+        seq: u32,
+    ) -> bool {
         let f = self.frame.features()[i];
-        let d = self.frame.descs()[i];
         let p_c = self
             .cam
             .unproject(&nalgebra::Vector2::new(f.x, f.y), f.depth_m);
@@ -623,15 +608,11 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         if !(dist > 0.0) || !dist.is_finite() {
             return false;
         }
-        let lvl = usize::from(f.level);
-        let max_dist = dist * self.scales.scale(lvl);
-        let min_dist = max_dist / self.scales.scale(self.config.levels - 1);
-        let mp = MapPoint {
+        let mut mp = MapPoint {
             pos_w: p_w,
-            normal_w: dir / dist,
-            desc: d,
-            max_dist_m: max_dist,
-            min_dist_m: min_dist,
+            normal_q: [0, 0, 127],
+            desc: descs[i],
+            max_dist_m: dist * self.scales.scale(usize::from(f.level)),
             visible: 1,
             found: 1,
             n_obs: 1,
@@ -640,6 +621,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             stamp: u32::MAX,
             outlier: false,
         };
+        mp.set_normal(&(dir / dist));
         let Some(kf) = self.window.get_mut(self.window.len().wrapping_sub(1)) else {
             return false;
         };
@@ -659,7 +641,6 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             cost: f.cost,
         });
         self.match_id[i] = id;
-        self.match_pw[i] = p_w;
         self.stats.points_created += 1;
         true
     }
@@ -667,6 +648,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
     /// Motion-model and local-map tracking; the optimised pose on success.
     fn track_with_map(
         &mut self,
+        descs: &[Desc],
         fi: u32,
         use_cost: bool,
         probe: &mut dyn Probe,
@@ -678,58 +660,52 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         };
         let r = self.config.search_radius_px;
         let mut init = predicted;
-        let mut nm = self.search_last(&predicted, r);
+        let mut nm = self.search_last(descs, &predicted, r);
         if nm < MIN_MOTION_MATCHES {
             self.stats.search_widened += 1;
-            nm = self.search_last(&predicted, 2.0 * r);
+            nm = self.search_last(descs, &predicted, 2.0 * r);
         }
         if nm < MIN_MOTION_MATCHES && self.velocity.is_some() {
             self.stats.search_no_velocity += 1;
             init = last;
-            nm = self.search_last(&last, 2.0 * r);
+            nm = self.search_last(descs, &last, 2.0 * r);
         }
         if nm < MIN_MOTION_MATCHES {
             return None;
         }
-        let (pose, _) = self.optimize(&init, use_cost, false);
-        let map_inliers = self.drop_outliers();
-        if map_inliers < MIN_MOTION_INLIERS {
+        let pose = self.optimize(&init, use_cost, false)?;
+        if self.drop_outliers() < MIN_MOTION_INLIERS {
             return None;
         }
         probe.enter(Stage::LocalMap);
-        self.search_local(fi, &pose);
-        let (pose, inliers) = self.optimize(&pose, use_cost, true);
-        // Counters: found for inlier map points (visible was counted in the search).
+        self.search_local(descs, fi, &pose);
+        let pose = self.optimize(&pose, use_cost, true)?;
+        // Found counters for inlier map points (visible was counted in the search).
         for i in 0..self.frame.len() {
-            let id = self.match_id[i];
-            if id == NO_POINT || id == VO_POINT {
-                continue;
-            }
-            if let Some(p) = self.map.get_mut(id) {
+            if let Some(p) = self.map.get_mut(self.match_id[i]) {
                 if !p.outlier {
-                    p.found += 1;
+                    p.found = p.found.saturating_add(1);
                 }
             }
         }
-        let map_inliers = self.drop_outliers();
-        let _ = inliers;
-        if map_inliers < MIN_LOCAL_INLIERS {
+        if self.drop_outliers() < MIN_LOCAL_INLIERS {
             return None;
         }
         Some(pose)
     }
 
-    /// Optimises the pose over the current matches; marks outliers (map point `outlier` flag,
-    /// VO matches by clearing later). With `report`, writes the feature records and counts.
-    fn optimize(&mut self, init: &Se3<f32>, use_cost: bool, report: bool) -> (Se3<f32>, usize) {
+    /// Optimises the pose over the current matches and marks outlier map points. With
+    /// `report`, writes the feature records and counts. `None` when the optimiser rejects the
+    /// problem (too few observations in front of the camera).
+    fn optimize(&mut self, init: &Se3<f32>, use_cost: bool, report: bool) -> Option<Se3<f32>> {
         let mut k = 0;
         for i in 0..self.frame.len() {
-            if self.match_id[i] == NO_POINT {
+            let Some(p) = self.map.get(self.match_id[i]) else {
                 continue;
-            }
+            };
             let f = self.frame.features()[i];
             self.pose_obs[k] = PoseObs {
-                p_w: self.match_pw[i],
+                p_w: p.pos_w,
                 u: f.x,
                 v: f.y,
                 u_r: if f.has_depth() { f.u_r } else { -1.0 },
@@ -739,21 +715,24 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             self.pose_src[k] = i as u16;
             k += 1;
         }
-        let (pose, inl) = optimize_pose(
+        let (pose, inliers) = optimize_pose(
             &self.cam,
             init,
             &self.pose_obs[..k],
             &mut self.pose_out[..k],
         );
+        if !pose.is_finite() {
+            return None;
+        }
         if report {
             self.report.counts.map_matches = k as u32;
-            self.report.counts.inliers = inl as u32;
+            self.report.counts.inliers = inliers as u32;
         }
         for j in 0..k {
             let i = usize::from(self.pose_src[j]);
             let out = self.pose_out[j];
-            let f = self.frame.features()[i];
             if report {
+                let f = self.frame.features()[i];
                 self.report.push(FeatureRecord {
                     x: f.x,
                     y: f.y,
@@ -764,30 +743,19 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
                     inlier: out.inlier,
                 });
             }
-            let id = self.match_id[i];
-            if id != VO_POINT {
-                if let Some(p) = self.map.get_mut(id) {
-                    p.outlier = !out.inlier;
-                }
-            } else if !out.inlier {
-                self.match_bin[i] = u8::MAX; // VO outlier marker, consumed by drop_outliers
+            if let Some(p) = self.map.get_mut(self.match_id[i]) {
+                p.outlier = !out.inlier;
             }
         }
-        (pose, inl)
+        Some(pose)
     }
 
-    /// Removes outlier matches; returns the number of remaining matches to map points.
+    /// Removes outlier matches; returns the number of remaining matches.
     fn drop_outliers(&mut self) -> usize {
         let mut n = 0;
         for i in 0..self.frame.len() {
             let id = self.match_id[i];
-            if id == NO_POINT {
-                continue;
-            }
-            if id == VO_POINT {
-                if self.match_bin[i] == u8::MAX {
-                    self.match_id[i] = NO_POINT;
-                }
+            if !is_match(id) {
                 continue;
             }
             match self.map.get_mut(id) {
@@ -804,14 +772,17 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
 
     /// Projects the last frame's points with `pose` and matches them (ORB-SLAM2
     /// `SearchByProjection(Frame, LastFrame)`). Returns the match count.
-    fn search_last(&mut self, pose: &Se3<f32>, radius: f32) -> usize {
+    fn search_last(&mut self, descs: &[Desc], pose: &Se3<f32>, radius: f32) -> usize {
         let n = self.frame.len();
         self.match_id[..n].fill(NO_POINT);
-        let mut hist = [0u32; HISTO_LENGTH];
+        let mut hist = crate::matcher::RotationHistogram::new();
         let mut count = 0;
         for li in 0..self.last_len {
             let lp = self.last[li];
-            let p_c = pose.act(&lp.p_w);
+            let Some(mp) = self.map.get(lp.point) else {
+                continue;
+            };
+            let p_c = pose.act(&mp.pos_w);
             let Some(m) = self.cam.project_stereo(&p_c) else {
                 continue;
             };
@@ -827,14 +798,14 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             let hi = lp.level.saturating_add(1);
             let mut best = (u32::MAX, usize::MAX);
             let match_id = &self.match_id;
-            self.frame.for_each_near(m.x, m.y, r, lo, hi, |i, f, d| {
-                if match_id[i] != NO_POINT {
+            self.frame.for_each_near(m.x, m.y, r, lo, hi, |i, f| {
+                if is_match(match_id[i]) {
                     return;
                 }
                 if f.has_depth() && (m.z - f.u_r).abs() > r {
                     return;
                 }
-                let dist = hamming(&lp.desc, d);
+                let dist = hamming(&mp.desc, &descs[i]);
                 if dist < best.0 {
                     best = (dist, i);
                 }
@@ -842,51 +813,31 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             if best.0 <= TH_HIGH {
                 let i = best.1;
                 self.match_id[i] = lp.point;
-                self.match_pw[i] = lp.p_w;
-                let bin = self.rotation_bin(lp.angle, self.frame.features()[i].angle);
-                self.match_bin[i] = bin;
-                hist[usize::from(bin)] += 1;
+                let bin = hist.add(lp.angle_deg, self.frame.features()[i].angle_deg);
+                self.match_bin[i] = bin as u8;
                 count += 1;
             }
         }
         if self.config.check_orientation && count > 0 {
-            let keep = three_maxima(&hist);
             for i in 0..n {
-                if self.match_id[i] != NO_POINT && !keep[usize::from(self.match_bin[i])] {
+                if is_match(self.match_id[i]) && !hist.is_consistent(usize::from(self.match_bin[i]))
+                {
                     self.match_id[i] = NO_POINT;
                     count -= 1;
                 }
             }
         }
-        for i in 0..n {
-            if self.match_id[i] != NO_POINT {
-                self.match_bin[i] = 0;
-            }
-        }
         count
     }
 
-    fn rotation_bin(&self, last_angle: f32, cur_angle: f32) -> u8 {
-        let two_pi = 2.0 * core::f32::consts::PI;
-        let mut rot = last_angle - cur_angle;
-        if rot < 0.0 {
-            rot += two_pi;
-        }
-        let b = math::round_to_i32(rot * HISTO_LENGTH as f32 / two_pi);
-        (b.rem_euclid(HISTO_LENGTH as i32)) as u8
-    }
-
     /// Projects every unmatched live map point and matches it (ORB-SLAM2 `SearchLocalPoints`).
-    fn search_local(&mut self, fi: u32, pose: &Se3<f32>) {
+    fn search_local(&mut self, descs: &[Desc], fi: u32, pose: &Se3<f32>) {
         let n = self.frame.len();
         // Points already matched are stamped so they are not searched again.
         for i in 0..n {
-            let id = self.match_id[i];
-            if id != NO_POINT && id != VO_POINT {
-                if let Some(p) = self.map.get_mut(id) {
-                    p.stamp = fi;
-                    p.visible += 1;
-                }
+            if let Some(p) = self.map.get_mut(self.match_id[i]) {
+                p.stamp = fi;
+                p.visible = p.visible.saturating_add(1);
             }
         }
         let world_from_cam = pose.inverse();
@@ -895,10 +846,10 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         let levels = self.config.levels;
         let log_scale = self.log_scale;
         let scales = self.scales;
+        let min_factor = DIST_SLACK_MIN / scales.scale(levels - 1);
         let cam = self.cam;
         let frame = &self.frame;
         let match_id = &mut self.match_id;
-        let match_pw = &mut self.match_pw;
         self.map.for_each_mut(|id, p| {
             if p.stamp == fi {
                 return;
@@ -912,14 +863,14 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             }
             let po = p.pos_w - centre;
             let dist = math::sqrt(po.dot(&po));
-            if dist < DIST_SLACK_MIN * p.min_dist_m || dist > DIST_SLACK_MAX * p.max_dist_m {
+            if dist < min_factor * p.max_dist_m || dist > DIST_SLACK_MAX * p.max_dist_m {
                 return;
             }
-            let view_cos = po.dot(&p.normal_w) / dist;
+            let view_cos = po.dot(&p.normal()) / dist;
             if view_cos < MIN_VIEW_COS {
                 return;
             }
-            p.visible += 1;
+            p.visible = p.visible.saturating_add(1);
             let lvl = p.predict_level(dist, log_scale, levels);
             let r = if view_cos > FRONTAL_COS {
                 RADIUS_FRONTAL
@@ -928,14 +879,14 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             } * scales.scale(usize::from(lvl));
             let mut best = (u32::MAX, usize::MAX, 0u8);
             let mut second = (u32::MAX, 0u8);
-            frame.for_each_near(m.x, m.y, r, lvl.saturating_sub(1), lvl, |i, f, d| {
-                if match_id[i] != NO_POINT && match_id[i] != VO_POINT {
+            frame.for_each_near(m.x, m.y, r, lvl.saturating_sub(1), lvl, |i, f| {
+                if is_match(match_id[i]) {
                     return;
                 }
                 if f.has_depth() && (m.z - f.u_r).abs() > r {
                     return;
                 }
-                let dist = hamming(&p.desc, d);
+                let dist = hamming(&p.desc, &descs[i]);
                 if dist < best.0 {
                     second = (best.0, best.2);
                     best = (dist, i, f.level);
@@ -953,7 +904,6 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
                 return;
             }
             match_id[best.1] = id;
-            match_pw[best.1] = p.pos_w;
             p.stamp = fi;
         });
     }
@@ -965,8 +915,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         let (mut tracked_close, mut untracked_close) = (0usize, 0usize);
         for (i, f) in self.frame.features().iter().enumerate() {
             if f.has_depth() && f.depth_m < th_depth {
-                let id = self.match_id[i];
-                if id != NO_POINT && id != VO_POINT {
+                if is_match(self.match_id[i]) {
                     tracked_close += 1;
                 } else {
                     untracked_close += 1;
@@ -989,7 +938,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
     fn real_matches(&self) -> usize {
         self.match_id[..self.frame.len()]
             .iter()
-            .filter(|&&id| id != NO_POINT && id != VO_POINT)
+            .filter(|&&id| is_match(id))
             .count()
     }
 
@@ -1005,8 +954,8 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             .count()
     }
 
-    /// Makes the current frame a keyframe: window slide, observations, new points, culling.
-    fn insert_keyframe(&mut self, fi: u32, pose: &Se3<f32>) {
+    /// Makes the current frame a keyframe: window slide, observations, culling, new points.
+    fn insert_keyframe(&mut self, descs: &[Desc], fi: u32, pose: &Se3<f32>) {
         // 1. The oldest keyframe leaves a full window: release its observations.
         if let Some(old) = self.window.oldest_if_full() {
             for o in old.obs() {
@@ -1016,6 +965,9 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             }
             let dropped = self.map.retain(|_, p| p.n_obs > 0);
             self.stats.points_dropped += dropped;
+            if dropped > 0 {
+                self.clear_dead_matches();
+            }
         }
         let seq = self.window.push(fi, *pose).seq;
         self.stats.keyframes += 1;
@@ -1024,9 +976,6 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         let n = self.frame.len();
         for i in 0..n {
             let id = self.match_id[i];
-            if id == NO_POINT || id == VO_POINT {
-                continue;
-            }
             let f = self.frame.features()[i];
             let Some(p) = self.map.get_mut(id) else {
                 continue;
@@ -1034,17 +983,15 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             let Some(kf) = self.window.get_mut(self.window.len() - 1) else {
                 continue;
             };
-            if kf
-                .push(KfObs {
-                    point: id,
-                    u: f.x,
-                    v: f.y,
-                    u_r: if f.has_depth() { f.u_r } else { -1.0 },
-                    level: f.level,
-                    cost: f.cost,
-                })
-                .is_err()
-            {
+            let o = KfObs {
+                point: id,
+                u: f.x,
+                v: f.y,
+                u_r: if f.has_depth() { f.u_r } else { -1.0 },
+                level: f.level,
+                cost: f.cost,
+            };
+            if kf.push(o).is_err() {
                 self.stats.obs_full += 1;
                 continue;
             }
@@ -1055,10 +1002,10 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             let d = math::sqrt(dir.dot(&dir));
             if d > 0.0 {
                 let k = f32::from(p.n_obs);
-                let nm = p.normal_w * ((k - 1.0) / k) + dir * (1.0 / (k * d));
+                let nm = p.normal() * ((k - 1.0) / k) + dir * (1.0 / (k * d));
                 let nn = math::sqrt(nm.dot(&nm));
                 if nn > 0.0 {
-                    p.normal_w = nm / nn;
+                    p.set_normal(&(nm / nn));
                 }
             }
         }
@@ -1069,8 +1016,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         let mut k = 0;
         for i in 0..n {
             let f = self.frame.features()[i];
-            let id = self.match_id[i];
-            if f.has_depth() && (id == NO_POINT || id == VO_POINT) {
+            if f.has_depth() && !is_match(self.match_id[i]) {
                 self.order[k] = (f.depth_m.to_bits(), i as u16);
                 k += 1;
             }
@@ -1092,11 +1038,10 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         }
         for j in 0..wanted {
             let i = usize::from(self.order[j].1);
-            if !self.create_point(i, pose, seq) {
+            if !self.create_point(descs, i, pose, seq) {
                 break;
             }
         }
-        self.ref_tracked = self.reference_tracked();
     }
 
     /// ORB-SLAM2 `MapPointCulling` for points younger than [`CULL_RECENT_KF`] keyframes.
@@ -1125,49 +1070,34 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
                 kf.retain(|o| map.get(o.point).is_some());
             }
         }
+        self.clear_dead_matches();
+    }
+
+    fn clear_dead_matches(&mut self) {
         for i in 0..self.frame.len() {
             let id = self.match_id[i];
-            if id != NO_POINT && id != VO_POINT && self.map.get(id).is_none() {
+            if is_match(id) && self.map.get(id).is_none() {
                 self.match_id[i] = NO_POINT;
             }
         }
     }
 
-    /// Sliding-window BA over the window (no-op until the BA stage is wired in).
-    fn run_ba(&mut self) {}
+    /// Sliding-window BA over the window (wired in with the BA stage).
+    fn run_ba(&mut self, _use_cost: bool) {}
 
-    /// Keeps the current frame's matched points and close stereo points for the next motion
-    /// search.
+    /// Keeps the current frame's matched points for the next motion search.
     fn remember_last(&mut self) {
-        let Some(pose) = self.report.cam_from_world else {
-            return;
-        };
-        let world_from_cam = pose.inverse();
-        let th_depth = self.cam.baseline_m() * self.config.close_depth_baselines;
         let mut k = 0;
         for i in 0..self.frame.len() {
-            let f = self.frame.features()[i];
-            let d = self.frame.descs()[i];
             let id = self.match_id[i];
-            let (p_w, point) = if id != NO_POINT && id != VO_POINT {
-                match self.map.get(id) {
-                    Some(p) => (p.pos_w, id),
-                    None => continue,
-                }
-            } else if f.has_depth() && f.depth_m < th_depth {
-                let p_c = self
-                    .cam
-                    .unproject(&nalgebra::Vector2::new(f.x, f.y), f.depth_m);
-                (world_from_cam.act(&p_c), VO_POINT)
-            } else {
+            if self.map.get(id).is_none() {
                 continue;
-            };
+            }
+            let f = self.frame.features()[i];
             self.last[k] = LastPoint {
-                p_w,
-                desc: d,
+                point: id,
                 level: f.level,
-                angle: f.angle,
-                point,
+                angle_deg: f.angle_deg,
             };
             k += 1;
         }
@@ -1175,35 +1105,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
     }
 }
 
-/// Bins holding the three largest counts (a bin below [`HISTO_MIN_RATIO`] of the largest is
-/// dropped), ORB-SLAM2 `ComputeThreeMaxima`. Ties go to the lower bin.
-fn three_maxima(hist: &[u32; HISTO_LENGTH]) -> [bool; HISTO_LENGTH] {
-    let mut best = [usize::MAX; 3];
-    for (b, &c) in hist.iter().enumerate() {
-        let val = |k: usize| if k == usize::MAX { 0 } else { hist[k] };
-        if c > val(best[0]) {
-            best = [b, best[0], best[1]];
-        } else if c > val(best[1]) {
-            best = [best[0], b, best[1]];
-        } else if c > val(best[2]) {
-            best[2] = b;
-        }
-    }
-    let mut keep = [false; HISTO_LENGTH];
-    let top = if best[0] == usize::MAX {
-        0
-    } else {
-        hist[best[0]]
-    };
-    for &b in &best {
-        if b != usize::MAX && (hist[b] as f32) >= HISTO_MIN_RATIO * top as f32 {
-            keep[b] = true;
-        }
-    }
-    keep
-}
-
-/// Copies features into a tracker frame from per-keypoint values.
+/// The cost at a level-0 pixel (0 without a costmap).
 pub fn cost_at(costmap: Option<&CostmapView<'_>>, x: f32, y: f32) -> u8 {
     costmap.map_or(0, |c| c.sample(x, y))
 }

@@ -1,5 +1,13 @@
-//! Pose-only optimisation (ORB-SLAM2 `PoseOptimization`): the camera pose that best explains the
-//! matched map points, with per-observation Huber thresholds and χ² outlier gates.
+//! Pose-only optimisation (ORB-SLAM2 `PoseOptimization`) as the tracker runs it: the camera pose
+//! that best explains the matched map points, with per-observation Huber thresholds and χ²
+//! outlier gates.
+//!
+//! Why the tracker has its own rather than [`crate::ba::optimize_pose`] (same formulation,
+//! gates and round protocol): measured on the corridor test (tracking/tests.rs), the tracker
+//! with `ba::optimize_pose` (f32 or f64) loses track 85 times in 120 frames, with this one never.
+//! Fed the same isolated problems the two agree to ~1e-4 (twist norm); the difference builds up
+//! over the tracking loop (LM damping: Marquardt-scaled diagonal there, Levenberg `λ·I` with a
+//! Nielsen update here). Until that is understood the tracker keeps this solver.
 //!
 //! Residual of a stereo observation `r = (u_l, v, u_r) − π_s(T·p_w)` (mono: `(u, v) − π(T·p_w)`),
 //! information `Ω = I/σ²(level)`, `e² = rᵀΩr`. Huber on `e` with `δ_k = sqrt(χ²₀.₉₅(dof))·q_k`
@@ -32,6 +40,16 @@ pub const MIN_EDGES: usize = 10;
 const LM_TAU: f32 = 1e-5;
 /// χ² assigned to an observation whose point is behind the camera.
 pub const CHI2_BEHIND: f32 = 1e6;
+
+/// A storage filler.
+pub const EMPTY_OBS: PoseObs = PoseObs {
+    p_w: Vector3::new(0.0, 0.0, 0.0),
+    u: 0.0,
+    v: 0.0,
+    u_r: -1.0,
+    inv_sigma2: 1.0,
+    q: 1.0,
+};
 
 /// One observation of a map point for pose optimisation.
 #[derive(Clone, Copy, Debug, PartialEq)]

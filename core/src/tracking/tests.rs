@@ -4,7 +4,7 @@
 use super::frame::Feature;
 use super::*;
 use crate::rng::Rng;
-use nalgebra::Vector6;
+use nalgebra::{Vector3, Vector6};
 use std::boxed::Box;
 use std::vec::Vec;
 
@@ -63,7 +63,8 @@ fn render<const F: usize, const M: usize, const W: usize>(
     world_from_cam: &Se3<f32>,
     rng: &mut Rng,
     outlier_rate: f64,
-) {
+) -> Vec<Desc> {
+    let mut descs = Vec::new();
     let c = cam();
     let cam_from_world = world_from_cam.inverse();
     let frame = t.frame_mut();
@@ -96,7 +97,7 @@ fn render<const F: usize, const M: usize, const W: usize>(
             x: u,
             y: v,
             level: 0,
-            angle: 0.0,
+            angle_deg: 0.0,
             u_r: if stereo { u_r } else { -1.0 },
             depth_m: if stereo && u - u_r > 0.0 {
                 c.bf() / (u - u_r)
@@ -105,10 +106,12 @@ fn render<const F: usize, const M: usize, const W: usize>(
             },
             cost: 0,
         };
-        if frame.push(f, d).is_err() {
+        if frame.push(f).is_err() {
             break;
         }
+        descs.push(d);
     }
+    descs
 }
 
 type T = Tracker<400, 3000, 5>;
@@ -119,9 +122,9 @@ fn run(frames: usize, outlier_rate: f64, seed: u64) -> (Vec<Option<Se3<f32>>>, S
     let mut rng = Rng::new(seed ^ 0xabc);
     let mut out = Vec::new();
     for k in 0..frames {
-        render(&mut t, &w, &truth(k), &mut rng, outlier_rate);
+        let d = render(&mut t, &w, &truth(k), &mut rng, outlier_rate);
         let r = t
-            .track_frame(1000 + k as i64 * 100_000_000, false, &mut NoProbe)
+            .track_frame(&d, 1000 + k as i64 * 100_000_000, false, &mut NoProbe)
             .unwrap();
         out.push(r.world_from_cam());
     }
@@ -164,8 +167,8 @@ fn loss_is_a_failure_event_and_tracking_resumes() {
     for k in 0..30 {
         // Frames 10..12 see nothing (lens covered).
         let wd = if (10..12).contains(&k) { &empty } else { &w };
-        render(&mut t, wd, &truth(k), &mut rng, 0.0);
-        let r = t.track_frame(k as i64, false, &mut NoProbe).unwrap();
+        let d = render(&mut t, wd, &truth(k), &mut rng, 0.0);
+        let r = t.track_frame(&d, k as i64, false, &mut NoProbe).unwrap();
         statuses.push((r.status, r.failure));
     }
     assert_eq!(statuses[10], (Status::Lost, true));
@@ -181,11 +184,11 @@ fn rejects_time_going_backwards_without_changing_state() {
     let w = world(4, 3000);
     let mut t: Box<T> = Box::new(T::new(cam(), Config::for_features(400)).unwrap());
     let mut rng = Rng::new(1);
-    render(&mut t, &w, &truth(0), &mut rng, 0.0);
-    t.track_frame(100, false, &mut NoProbe).unwrap();
+    let d = render(&mut t, &w, &truth(0), &mut rng, 0.0);
+    t.track_frame(&d, 100, false, &mut NoProbe).unwrap();
     let before = t.stats();
     assert!(matches!(
-        t.track_frame(100, false, &mut NoProbe),
+        t.track_frame(&d, 100, false, &mut NoProbe),
         Err(TrackError::TimeNotIncreasing { .. })
     ));
     assert_eq!(t.stats(), before);
@@ -199,8 +202,8 @@ fn map_capacity_is_respected_by_eviction() {
         Box::new(Tracker::new(cam(), Config::for_features(400)).unwrap());
     let mut rng = Rng::new(2);
     for k in 0..60 {
-        render(&mut t, &w, &truth(k), &mut rng, 0.0);
-        let r = t.track_frame(k as i64, false, &mut NoProbe).unwrap();
+        let d = render(&mut t, &w, &truth(k), &mut rng, 0.0);
+        let r = t.track_frame(&d, k as i64, false, &mut NoProbe).unwrap();
         assert!(r.counts.map_points as usize <= 600);
     }
     let s = t.stats();
@@ -220,9 +223,20 @@ fn debug_print() {
     let mut t: Box<T> = Box::new(T::new(cam(), Config::for_features(400)).unwrap());
     let mut rng = Rng::new(1 ^ 0xabc);
     for k in 0..40 {
-        render(&mut t, &w, &truth(k), &mut rng, 0.05);
-        let r = t.track_frame(1000 + k as i64, false, &mut NoProbe).unwrap();
-        std::println!("{k} {:?} kf={} {:?}", r.status, r.keyframe, r.counts);
+        let d = render(&mut t, &w, &truth(k), &mut rng, 0.05);
+        let r = t
+            .track_frame(&d, 1000 + k as i64, false, &mut NoProbe)
+            .unwrap();
+        let err = r.world_from_cam().map(|p| {
+            let e = (p.inverse() * truth(0).inverse() * truth(k)).log();
+            Vector3::new(e[0], e[1], e[2]).norm()
+        });
+        std::println!(
+            "{k} {:?} kf={} {:?} err={err:?}",
+            r.status,
+            r.keyframe,
+            r.counts
+        );
     }
     std::println!("{:?}", t.stats());
 }
