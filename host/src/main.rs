@@ -17,12 +17,18 @@ struct Cli {
 enum Command {
     /// Print the core's memory per component for a preset (what a board must hold).
     Audit(cmd::audit::Args),
+    /// Extract ORB features from one image (timed); write them as CSV or draw them.
+    Orb(cmd::orb::Args),
+    /// Match ORB features between a rectified stereo pair (timed); write u_r and depth per match.
+    Stereo(cmd::stereo::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Audit(a) => cmd::audit::run(a),
+        Command::Orb(a) => cmd::orb::run(a),
+        Command::Stereo(a) => cmd::stereo::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -1,3 +1,5 @@
 //! The `ivslam` subcommands, one module each.
 
 pub mod audit;
+pub mod orb;
+pub mod stereo;
