@@ -63,13 +63,18 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
             }
             out[x] = s as u16;
         }
-        // Interior: symmetric taps.
-        for x in BLUR_RADIUS..w - BLUR_RADIUS {
-            let a = &row[x - 3..x + 4];
-            out[x] = (t[0] * (u32::from(a[0]) + u32::from(a[6]))
-                + t[1] * (u32::from(a[1]) + u32::from(a[5]))
-                + t[2] * (u32::from(a[2]) + u32::from(a[4]))
-                + t[3] * u32::from(a[3])) as u16;
+        // Interior: symmetric taps over shifted slices (vectorisable).
+        let m = w - 2 * BLUR_RADIUS;
+        let sl = |k: usize| &row[k..k + m];
+        let (a0, a1, a2, a3, a4, a5, a6) = (sl(0), sl(1), sl(2), sl(3), sl(4), sl(5), sl(6));
+        let o = &mut out[BLUR_RADIUS..BLUR_RADIUS + m];
+        let t16: [u16; 4] = [t[0] as u16, t[1] as u16, t[2] as u16, t[3] as u16];
+        for i in 0..m {
+            let v = |a: &[u8]| u16::from(a[i]);
+            o[i] = t16[0] * (v(a0) + v(a6))
+                + t16[1] * (v(a1) + v(a5))
+                + t16[2] * (v(a2) + v(a4))
+                + t16[3] * v(a3);
         }
     };
     // Ring of 7 horizontally filtered rows: slot (y mod 7) holds row y.
@@ -91,6 +96,15 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
         };
         let (r0, r1, r2, r3, r4, r5, r6) = (r(0), r(1), r(2), r(3), r(4), r(5), r(6));
         let out = &mut dst[y * w..(y + 1) * w];
+        let (r0, r1, r2, r3, r4, r5, r6) = (
+            &r0[..w],
+            &r1[..w],
+            &r2[..w],
+            &r3[..w],
+            &r4[..w],
+            &r5[..w],
+            &r6[..w],
+        );
         for x in 0..w {
             let v = |r: &[u16]| u32::from(r[x]);
             let s = t[0] * (v(r0) + v(r6))
@@ -364,6 +378,16 @@ pub const PATTERN: [[i8; 4]; 256] = [
     [-1, -6, 0, -11],
 ];
 
+/// `v` to the nearest integer, halves away from zero, as `trunc(v ± 0.5)` in `f32` (|v| < 2^22).
+///
+/// A cheaper rule than libm's `roundf` (one add and one conversion); it differs from it only
+/// where `v ± 0.5` is itself rounded (|frac(v)| within one ulp of ½), identically on every
+/// IEEE-754 target, so the pattern stays deterministic.
+#[inline]
+fn round_half_away(v: f32) -> i32 {
+    (if v >= 0.0 { v + 0.5 } else { v - 0.5 }) as i32
+}
+
 /// The pattern rotated by one angle: offsets as `(dx, dy)` pairs, bit order as [`PATTERN`].
 #[derive(Clone, Copy)]
 pub struct RotatedPattern {
@@ -380,8 +404,8 @@ impl RotatedPattern {
         for (o, p) in offsets.iter_mut().zip(PATTERN.iter()) {
             for k in 0..2 {
                 let (x, y) = (f32::from(p[2 * k]), f32::from(p[2 * k + 1]));
-                let rx = crate::math::round_to_i32(x * c - y * s);
-                let ry = crate::math::round_to_i32(x * s + y * c);
+                let rx = round_half_away(x * c - y * s);
+                let ry = round_half_away(x * s + y * c);
                 // |rx|, |ry| ≤ 19 by construction (|x|, |y| ≤ 13).
                 o[2 * k] = rx.clamp(-(PATTERN_RADIUS as i32), PATTERN_RADIUS as i32) as i8;
                 o[2 * k + 1] = ry.clamp(-(PATTERN_RADIUS as i32), PATTERN_RADIUS as i32) as i8;

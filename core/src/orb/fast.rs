@@ -48,61 +48,141 @@ fn has_arc(mask: u32) -> bool {
 }
 
 /// FAST score of the pixel whose 16 circle differences `p − c` are `d`: the largest `t` with a
-/// 9-arc all `> t` or all `< −t`; −1 when there is none even at `t = 0`... clamped to 0..=254.
+/// 9-arc all `> t` or all `< −t`, i.e. `max over arcs of min |d| on the arc, minus 1`, clamped
+/// to `0..=254`.
+///
+/// Arc minima (and maxima, for the dark side) by doubling windows over the circle unrolled to
+/// 25 entries: windows of 2, 4, 8, then 9: 4 × 16 min/max operations instead of 9 × 16.
 #[inline]
 fn score_from_diffs(d: &[i16; 16]) -> u8 {
-    let mut best: i16 = 0;
+    let e: [i16; 32] = core::array::from_fn(|i| d[i & 15]);
+    let m2: [(i16, i16); 24] = core::array::from_fn(|i| (e[i].min(e[i + 1]), e[i].max(e[i + 1])));
+    let m4: [(i16, i16); 22] =
+        core::array::from_fn(|i| (m2[i].0.min(m2[i + 2].0), m2[i].1.max(m2[i + 2].1)));
+    let mut best_bright = i16::MIN;
+    let mut best_dark = i16::MAX;
     for k in 0..16 {
-        let (mut bright, mut dark) = (i16::MAX, i16::MAX);
-        for j in 0..ARC {
-            let v = d[(k + j) & 15];
-            bright = bright.min(v);
-            dark = dark.min(-v);
-        }
-        best = best.max(bright).max(dark);
+        let lo = m4[k].0.min(m4[k + 4].0).min(e[k + 8]);
+        let hi = m4[k].1.max(m4[k + 4].1).max(e[k + 8]);
+        best_bright = best_bright.max(lo);
+        best_dark = best_dark.min(hi);
     }
+    // Bright arcs: all d ≥ lo; dark arcs: all −d ≥ −hi.
+    let best = best_bright.max(-best_dark);
     (best - 1).clamp(0, 254) as u8
 }
 
 /// Scores of row `y` of `img` for `x` in `x0..x1` into `out[..x1 − x0]`: the FAST score where the
 /// pixel is a corner at threshold `t` (score ≥ `t`), else 0.
 ///
+/// Two passes: a branch-free compass test over the whole row (vectorisable), then the full
+/// segment test and score where it passed.
+///
 /// Precondition (the caller's): `FAST_RADIUS ≤ y < height − FAST_RADIUS`,
 /// `FAST_RADIUS ≤ x0 ≤ x1 ≤ width − FAST_RADIUS`, `out.len() ≥ x1 − x0`, `t ≥ 1`.
 pub fn score_row(img: &ImageView<'_>, y: usize, x0: usize, x1: usize, t: u8, out: &mut [u8]) {
-    let rows: [&[u8]; 7] = core::array::from_fn(|k| img.row(y + k - FAST_RADIUS));
+    let n = x1.saturating_sub(x0).min(out.len());
+    if n == 0 {
+        return;
+    }
+    let out = &mut out[..n];
+    prefilter(img, y, x0, t, out);
+    let stride = img.stride() as isize;
+    let data = img.data();
+    let offsets: [isize; 16] = core::array::from_fn(|i| {
+        let (dx, dy) = CIRCLE[i];
+        isize::from(dy) * stride + isize::from(dx)
+    });
     let t16 = i16::from(t);
-    let centre = rows[3];
-    for (x, o) in (x0..x1).zip(out.iter_mut()) {
-        let c = i16::from(centre[x]);
-        let at = |dx: i8, dy: i8| {
-            i16::from(rows[(3 + dy) as usize][(x as isize + dx as isize) as usize])
-        };
-        // Compass pixels: top, right, bottom, left.
-        let (n, e, s, w) = (at(0, -3), at(3, 0), at(0, 3), at(-3, 0));
-        let hi = c + t16;
-        let lo = c - t16;
-        let b = [n > hi, e > hi, s > hi, w > hi];
-        let k = [n < lo, e < lo, s < lo, w < lo];
-        // Two adjacent compass pixels on one side: (n∧e) ∨ (e∧s) ∨ (s∧w) ∨ (w∧n).
-        let adj = |m: [bool; 4]| (m[0] || m[2]) && (m[1] || m[3]);
-        if !adj(b) && !adj(k) {
-            *o = 0;
+    let row0 = (y as isize) * stride + x0 as isize;
+    for (i, o) in out.iter_mut().enumerate() {
+        if *o == 0 {
             continue;
         }
+        let ci = row0 + i as isize;
+        let c = i16::from(data[ci as usize]);
         let mut d = [0i16; 16];
         let (mut bm, mut km) = (0u32, 0u32);
-        for (i, &(dx, dy)) in CIRCLE.iter().enumerate() {
-            let v = at(dx, dy) - c;
-            d[i] = v;
-            bm |= u32::from(v > t16) << i;
-            km |= u32::from(v < -t16) << i;
+        for (k, off) in offsets.iter().enumerate() {
+            let v = i16::from(data[(ci + off) as usize]) - c;
+            d[k] = v;
+            bm |= u32::from(v > t16) << k;
+            km |= u32::from(v < -t16) << k;
         }
         *o = if has_arc(bm) || has_arc(km) {
             score_from_diffs(&d)
         } else {
             0
         };
+    }
+}
+
+/// Whether the circular 8-bit pattern `b0..b7` holds four contiguous trues (branch-free).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn run4(b0: bool, b1: bool, b2: bool, b3: bool, b4: bool, b5: bool, b6: bool, b7: bool) -> bool {
+    let (a01, a12, a23, a34) = (b0 & b1, b1 & b2, b2 & b3, b3 & b4);
+    let (a45, a56, a67, a70) = (b4 & b5, b5 & b6, b6 & b7, b7 & b0);
+    (a01 & a23)
+        | (a12 & a34)
+        | (a23 & a45)
+        | (a34 & a56)
+        | (a45 & a67)
+        | (a56 & a70)
+        | (a67 & a01)
+        | (a70 & a12)
+}
+
+/// 1 where the pixel may be a corner at threshold `t`, else 0: the eight even circle pixels
+/// (every other one) must hold four contiguous ones all brighter than `c + t` or all darker than
+/// `c − t`, since any 9-arc of the 16 contains four contiguous even pixels. Branch-free over the
+/// row so that it vectorises.
+#[inline]
+fn prefilter(img: &ImageView<'_>, y: usize, x0: usize, t: u8, out: &mut [u8]) {
+    let n = out.len();
+    let (r_3, r_2, r0, r2, r3) = (
+        img.row(y - 3),
+        img.row(y - 2),
+        img.row(y),
+        img.row(y + 2),
+        img.row(y + 3),
+    );
+    // Even circle pixels in contiguous order: (0,−3) (2,−2) (3,0) (2,2) (0,3) (−2,2) (−3,0) (−2,−2).
+    let c = &r0[x0..x0 + n];
+    let p0 = &r_3[x0..x0 + n];
+    let p1 = &r_2[x0 + 2..x0 + 2 + n];
+    let p2 = &r0[x0 + 3..x0 + 3 + n];
+    let p3 = &r2[x0 + 2..x0 + 2 + n];
+    let p4 = &r3[x0..x0 + n];
+    let p5 = &r2[x0 - 2..x0 - 2 + n];
+    let p6 = &r0[x0 - 3..x0 - 3 + n];
+    let p7 = &r_2[x0 - 2..x0 - 2 + n];
+    let (c, p0, p1, p2, p3) = (&c[..n], &p0[..n], &p1[..n], &p2[..n], &p3[..n]);
+    let (p4, p5, p6, p7) = (&p4[..n], &p5[..n], &p6[..n], &p7[..n]);
+    for i in 0..n {
+        let hi = c[i].saturating_add(t);
+        let lo = c[i].saturating_sub(t);
+        out[i] = u8::from(
+            run4(
+                p0[i] > hi,
+                p1[i] > hi,
+                p2[i] > hi,
+                p3[i] > hi,
+                p4[i] > hi,
+                p5[i] > hi,
+                p6[i] > hi,
+                p7[i] > hi,
+            ) | run4(
+                p0[i] < lo,
+                p1[i] < lo,
+                p2[i] < lo,
+                p3[i] < lo,
+                p4[i] < lo,
+                p5[i] < lo,
+                p6[i] < lo,
+                p7[i] < lo,
+            ),
+        );
     }
 }
 
