@@ -6,5 +6,6 @@
 //! library; each subcommand lives in [`cmd`].
 
 pub mod cmd;
+pub mod frontend;
 pub mod replay;
 pub mod stack;
