@@ -5,5 +5,6 @@
 //! export, evaluation, plots and the memory audit. The `ivslam` binary is a thin CLI over this
 //! library; each subcommand lives in [`cmd`].
 
+pub mod ba;
 pub mod cmd;
 pub mod stack;

@@ -17,12 +17,15 @@ struct Cli {
 enum Command {
     /// Print the core's memory per component for a preset (what a board must hold).
     Audit(cmd::audit::Args),
+    /// Solve a stereo bundle-adjustment problem file (Schur-complement LM, per-observation Huber).
+    Ba(cmd::ba::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Audit(a) => cmd::audit::run(a),
+        Command::Ba(a) => cmd::ba::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
