@@ -376,6 +376,31 @@ pub fn solve<T: Real>(
     })
 }
 
+/// Floating-point precision of a solve.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Precision {
+    /// Single (what a Cortex-M7's FPU computes).
+    F32,
+    /// Double.
+    F64,
+}
+
+/// Solves `problem` to convergence with Ceres' tolerances (at most `max_iter` iterations), on a
+/// large-stack thread with a freshly allocated [`HostBa`].
+pub fn solve_problem(problem: &Problem, max_iter: u32, precision: Precision) -> Result<Solution> {
+    let p = problem.clone();
+    crate::stack::with_core_stack(move || match precision {
+        Precision::F32 => {
+            let mut ba = Box::new(HostBa::<f32>::new());
+            solve(&p, &mut ba, &WindowConfig::converge(max_iter))
+        }
+        Precision::F64 => {
+            let mut ba = Box::new(HostBa::<f64>::new());
+            solve(&p, &mut ba, &WindowConfig::converge(max_iter))
+        }
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,8 +1,8 @@
 //! `ivslam ba`: solve a stereo bundle-adjustment problem file with the core's window BA.
 
-use crate::ba::{accuracy, solve, HostBa, Problem};
+use crate::ba::{accuracy, solve_problem, Precision, Problem};
 use anyhow::{Context, Result};
-use ivslam_core::ba::{Termination, WindowConfig};
+use ivslam_core::ba::Termination;
 use std::path::PathBuf;
 
 /// Arguments of `ivslam ba`.
@@ -63,17 +63,13 @@ fn termination(t: Termination) -> &'static str {
 pub fn run(args: &Args) -> Result<()> {
     let problem = Problem::load(&args.problem)?;
     let (max_iter, use_f32) = (args.max_iter, args.f32);
-    let p = problem.clone();
-    let solution = crate::stack::with_core_stack(move || -> Result<_> {
-        if use_f32 {
-            let mut ba = Box::new(HostBa::<f32>::new());
-            solve(&p, &mut ba, &WindowConfig::converge(max_iter))
-        } else {
-            let mut ba = Box::new(HostBa::<f64>::new());
-            solve(&p, &mut ba, &WindowConfig::converge(max_iter))
-        }
-    })
-    .with_context(|| format!("solving {}", args.problem.display()))?;
+    let precision = if use_f32 {
+        Precision::F32
+    } else {
+        Precision::F64
+    };
+    let solution = solve_problem(&problem, max_iter, precision)
+        .with_context(|| format!("solving {}", args.problem.display()))?;
     let init_poses: Vec<_> = problem
         .poses
         .iter()
