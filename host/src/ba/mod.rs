@@ -417,7 +417,7 @@ mod tests {
         assert!(p.observations[1].outlier);
         let bad = TINY.replace("obs 1 0 1", "obs 5 0 1");
         let e = format!("{:#}", Problem::parse(&bad).unwrap_err());
-        assert!(e.contains("line 7") && e.contains("out of range"), "{e}");
+        assert!(e.contains("line 8") && e.contains("out of range"), "{e}");
         let bad = TINY.replace("315 1 0", "nan 1 0");
         assert!(Problem::parse(&bad).is_err());
         let short = TINY.replace("counts 2 1 2", "counts 2 1 3");
