@@ -89,6 +89,145 @@ pub fn foundation<const B: usize>(
     })
 }
 
+/// Keyframes of the bundle-adjustment workload.
+const BA_KEYFRAMES: usize = 3;
+/// Points of the bundle-adjustment workload.
+const BA_POINTS: usize = 24;
+
+/// A small stereo BA solved in `T`: 3 keyframes (the first fixed), 24 points, noisy
+/// measurements with two gross outliers and one low-quality observation; the window BA with
+/// ORB-SLAM2's schedule, then pose-only optimisation of the last keyframe. Digests the poses,
+/// points, χ² values and outlier flags. Runs in a few KiB of stack.
+pub fn bundle_adjustment_digest<T: crate::math::Real>() -> u64 {
+    use crate::ba::{
+        optimize_pose, Measurement, PoseConfig, PoseObservation, WindowBa, WindowConfig,
+        WindowObservation,
+    };
+    let mut d = Digest::new();
+    let Ok(cam) = StereoCamera::new(
+        T::lit(458.654),
+        T::lit(457.296),
+        T::lit(160.0),
+        T::lit(120.0),
+        T::lit(0.11),
+    ) else {
+        return 0;
+    };
+    let mut rng = Rng::new(0xBA_5EED);
+    let truth: [Se3<T>; BA_KEYFRAMES] = core::array::from_fn(|k| {
+        let s = k as f64;
+        Se3::exp(&Vector6::new(
+            T::lit(0.05 * s),
+            T::zero(),
+            T::lit(-0.3 * s),
+            T::zero(),
+            T::lit(0.02 * s),
+            T::zero(),
+        ))
+    });
+    let mut ba: WindowBa<T, BA_KEYFRAMES, BA_POINTS, { BA_KEYFRAMES * BA_POINTS }> =
+        WindowBa::new();
+    for (k, t) in truth.iter().enumerate() {
+        let xi = Vector6::from_fn(|i, _| T::lit(rng.normal() * if i < 3 { 0.02 } else { 0.004 }));
+        let init = if k == 0 { *t } else { Se3::exp(&xi) * *t };
+        if ba.add_keyframe(init, k == 0).is_err() {
+            return 0;
+        }
+    }
+    let mut points = [Vector3::zeros(); BA_POINTS];
+    for p in points.iter_mut() {
+        *p = Vector3::new(
+            T::lit(rng.uniform(-1.5, 1.5)),
+            T::lit(rng.uniform(-1.0, 1.0)),
+            T::lit(rng.uniform(2.0, 6.0)),
+        );
+        let noisy = *p + Vector3::from_fn(|_, _| T::lit(rng.normal() * 0.05));
+        if ba.add_point(noisy).is_err() {
+            return 0;
+        }
+    }
+    let mut pose_obs = [PoseObservation::new(
+        Vector3::zeros(),
+        Measurement::Mono {
+            u: T::zero(),
+            v: T::zero(),
+        },
+        0,
+        T::one(),
+    ); BA_POINTS];
+    for (j, p) in points.iter().enumerate() {
+        for (k, t) in truth.iter().enumerate() {
+            let Some(z) = cam.project_stereo(&t.act(p)) else {
+                continue;
+            };
+            let mut m = z + Vector3::from_fn(|_, _| T::lit(rng.normal() * 0.7));
+            if j < 2 && k == 2 {
+                m.x += T::lit(25.0);
+            }
+            let meas = Measurement::Stereo {
+                u_l: m.x,
+                v: m.y,
+                u_r: m.z,
+            };
+            let level = (j % 3) as u8;
+            let q = if j == 5 { T::lit(0.2) } else { T::one() };
+            if ba
+                .add_observation(WindowObservation::new(k as u16, j as u32, meas, level, q))
+                .is_err()
+            {
+                return 0;
+            }
+            if k == BA_KEYFRAMES - 1 {
+                pose_obs[j] = PoseObservation::new(*p, meas, level, q);
+            }
+        }
+    }
+    match ba.solve(&cam, &WindowConfig::default()) {
+        Ok(stats) => {
+            d.u32(stats.iterations)
+                .u32(stats.outliers)
+                .f64(stats.final_cost);
+        }
+        Err(_) => return 0,
+    }
+    for k in ba.keyframes() {
+        let log = k.cam_from_world.log();
+        for i in 0..6 {
+            d.f64(log[i].to_f64());
+        }
+    }
+    for p in ba.points() {
+        d.f64(p.x.to_f64()).f64(p.y.to_f64()).f64(p.z.to_f64());
+    }
+    for (c, &o) in ba.chi2().iter().zip(ba.outliers()) {
+        d.f64(c.to_f64()).u8(u8::from(o));
+    }
+    let mut chi2 = [T::zero(); BA_POINTS];
+    let mut inlier = [false; BA_POINTS];
+    let start = ba.keyframes()[BA_KEYFRAMES - 1].cam_from_world;
+    match optimize_pose(
+        &cam,
+        &start,
+        &pose_obs,
+        &PoseConfig::default(),
+        &mut chi2,
+        &mut inlier,
+    ) {
+        Ok(r) => {
+            d.u32(r.inliers);
+            let log = r.cam_from_world.log();
+            for i in 0..6 {
+                d.f64(log[i].to_f64());
+            }
+        }
+        Err(_) => return 0,
+    }
+    for (c, &f) in chi2.iter().zip(&inlier) {
+        d.f64(c.to_f64()).u8(u8::from(f));
+    }
+    d.value()
+}
+
 /// Writes a deterministic textured test image (value noise at three octaves) into `out`.
 ///
 /// Used where a real frame is not needed (firmware smoke inputs, unit tests).
@@ -194,5 +333,31 @@ pub fn report(
     writeln!(out, "input = {}x{}", image.width(), image.height())?;
     let d = foundation(&image, &mut ws.pyramid).map_err(WorkloadError::Pyramid)?;
     write_foundation(out, &d)?;
+    writeln!(
+        out,
+        "digest.ba_f32 = {:#018x}",
+        bundle_adjustment_digest::<f32>()
+    )?;
+    writeln!(
+        out,
+        "digest.ba_f64 = {:#018x}",
+        bundle_adjustment_digest::<f64>()
+    )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod ba_workload_tests {
+    use super::*;
+
+    #[test]
+    fn bundle_adjustment_workload_is_repeatable_and_nontrivial() {
+        let a = bundle_adjustment_digest::<f32>();
+        assert_ne!(a, 0, "the f32 workload failed");
+        assert_eq!(a, bundle_adjustment_digest::<f32>());
+        let b = bundle_adjustment_digest::<f64>();
+        assert_ne!(b, 0, "the f64 workload failed");
+        assert_eq!(b, bundle_adjustment_digest::<f64>());
+        assert_ne!(a, b);
+    }
 }
