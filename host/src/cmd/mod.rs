@@ -1,5 +1,6 @@
 //! The `ivslam` subcommands, one module each.
 
 pub mod audit;
+pub mod ba;
 pub mod orb;
 pub mod stereo;
