@@ -4,6 +4,12 @@
 //! dataset readers and writers, the synthetic world, replay, label generation, training, model
 //! export, evaluation, plots and the memory audit. The `ivslam` binary is a thin CLI over this
 //! library; each subcommand lives in [`cmd`].
+//!
+//! - [`dataset`]: rectified stereo sequences (KITTI, EuRoC with undistortion + rectification)
+//!   and trajectories (TUM, KITTI, EuRoC CSV).
+//! - [`eval`]: RPE / APE exactly as evo, failure segments, MDBF.
 
 pub mod cmd;
+pub mod dataset;
+pub mod eval;
 pub mod stack;
