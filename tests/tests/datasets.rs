@@ -45,7 +45,7 @@ fn euroc_micro_opens_rectified_with_ground_truth() {
     );
     // alpha = 0 crops the barrel-distorted border: focal below the raw 457 px.
     assert!(cam.fx() > 380.0 && cam.fx() < 457.0, "{}", cam.fx());
-    assert!((seq.timestamp(0).unwrap() - 1403715273.262142976).abs() < 1e-6);
+    assert!((seq.timestamp(0).unwrap() - 1_403_715_273.262_143).abs() < 1e-6);
     let f = seq.frame(0).unwrap();
     assert_eq!(f.left.dimensions(), (752, 480));
     eprintln!("rectified EuRoC camera: {cam:?}");
