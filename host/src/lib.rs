@@ -13,3 +13,4 @@ pub mod cmd;
 pub mod dataset;
 pub mod eval;
 pub mod stack;
+pub mod synth;

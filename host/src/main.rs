@@ -17,12 +17,15 @@ struct Cli {
 enum Command {
     /// Print the core's memory per component for a preset (what a board must hold).
     Audit(cmd::audit::Args),
+    /// Render a sequence of the synthetic stereo world (KITTI layout, depth, challenge masks).
+    Synth(cmd::synth::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Audit(a) => cmd::audit::run(a),
+        Command::Synth(a) => cmd::synth::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -1,3 +1,4 @@
 //! The `ivslam` subcommands, one module each.
 
 pub mod audit;
+pub mod synth;

@@ -1,0 +1,223 @@
+//! Procedural noise for the synthetic world: integer hashing, gradient noise and band-limited
+//! fractal sums.
+//!
+//! Anti-aliasing of textures is analytic: every fractal sum is told the sample's footprint (the
+//! world size of the area one sample covers) and fades out each octave whose period is not at
+//! least [`AA_FULL_PERIODS`] footprints long, so no texture frequency above the sampling rate
+//! survives and features stay stable from frame to frame.
+
+/// An octave is kept whole when its period is at least this many footprints.
+pub const AA_FULL_PERIODS: f32 = 4.0;
+/// An octave is gone when its period is at most this many footprints (linear fade between).
+pub const AA_ZERO_PERIODS: f32 = 2.0;
+
+/// 32-bit integer hash (lowbias32 by C. Wellons), deterministic on every target.
+#[inline]
+pub fn hash32(mut x: u32) -> u32 {
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7feb_352d);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x846c_a68b);
+    x ^= x >> 16;
+    x
+}
+
+/// Hash of a 2-D lattice point and a seed.
+#[inline]
+pub fn hash2(x: i32, y: i32, seed: u32) -> u32 {
+    hash32(
+        (x as u32).wrapping_mul(0x8da6_b343) ^ hash32((y as u32).wrapping_mul(0xd816_3841) ^ seed),
+    )
+}
+
+/// Hash of a 3-D lattice point and a seed.
+#[inline]
+pub fn hash3(x: i32, y: i32, z: i32, seed: u32) -> u32 {
+    hash2(x, y, hash32((z as u32).wrapping_mul(0xcb1a_b31f) ^ seed))
+}
+
+/// Uniform in [0, 1) from a hash.
+#[inline]
+pub fn unit(h: u32) -> f32 {
+    (h >> 8) as f32 * (1.0 / 16_777_216.0)
+}
+
+#[inline]
+fn fade(t: f32) -> f32 {
+    t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+}
+
+#[inline]
+fn grad2(h: u32, x: f32, y: f32) -> f32 {
+    // 8 unit-ish gradient directions.
+    match h & 7 {
+        0 => x + y,
+        1 => x - y,
+        2 => -x + y,
+        3 => -x - y,
+        4 => x,
+        5 => -x,
+        6 => y,
+        _ => -y,
+    }
+}
+
+/// 2-D gradient noise, roughly in [-1, 1], zero mean, period-1 lattice.
+pub fn gradient2(x: f32, y: f32, seed: u32) -> f32 {
+    let xf = x.floor();
+    let yf = y.floor();
+    let (xi, yi) = (xf as i32, yf as i32);
+    let (fx, fy) = (x - xf, y - yf);
+    let (u, v) = (fade(fx), fade(fy));
+    let n00 = grad2(hash2(xi, yi, seed), fx, fy);
+    let n10 = grad2(hash2(xi + 1, yi, seed), fx - 1.0, fy);
+    let n01 = grad2(hash2(xi, yi + 1, seed), fx, fy - 1.0);
+    let n11 = grad2(hash2(xi + 1, yi + 1, seed), fx - 1.0, fy - 1.0);
+    let a = n00 + u * (n10 - n00);
+    let b = n01 + u * (n11 - n01);
+    a + v * (b - a)
+}
+
+/// 3-D value noise in [-1, 1], zero mean, period-1 lattice.
+pub fn value3(x: f32, y: f32, z: f32, seed: u32) -> f32 {
+    let (xf, yf, zf) = (x.floor(), y.floor(), z.floor());
+    let (xi, yi, zi) = (xf as i32, yf as i32, zf as i32);
+    let (u, v, w) = (fade(x - xf), fade(y - yf), fade(z - zf));
+    let c = |dx: i32, dy: i32, dz: i32| unit(hash3(xi + dx, yi + dy, zi + dz, seed)) * 2.0 - 1.0;
+    let l = |a: f32, b: f32, t: f32| a + t * (b - a);
+    let x00 = l(c(0, 0, 0), c(1, 0, 0), u);
+    let x10 = l(c(0, 1, 0), c(1, 1, 0), u);
+    let x01 = l(c(0, 0, 1), c(1, 0, 1), u);
+    let x11 = l(c(0, 1, 1), c(1, 1, 1), u);
+    l(l(x00, x10, v), l(x01, x11, v), w)
+}
+
+/// Weight of an octave of period `period` for a sample of size `footprint` (see module docs).
+#[inline]
+pub fn aa_weight(period: f32, footprint: f32) -> f32 {
+    let r = period / footprint.max(1e-6);
+    ((r - AA_ZERO_PERIODS) / (AA_FULL_PERIODS - AA_ZERO_PERIODS)).clamp(0.0, 1.0)
+}
+
+/// Band-limited fractal sum of 2-D gradient noise: octaves of period `base_period / 2^k`,
+/// amplitude `gain^k`, `octaves` of them.
+pub fn fbm2(
+    x: f32,
+    y: f32,
+    base_period: f32,
+    octaves: u32,
+    gain: f32,
+    footprint: f32,
+    seed: u32,
+) -> f32 {
+    let mut sum = 0.0;
+    let mut amp = 1.0;
+    let mut period = base_period;
+    for k in 0..octaves {
+        let w = aa_weight(period, footprint);
+        if w <= 0.0 {
+            break;
+        }
+        sum += w * amp * gradient2(x / period, y / period, seed.wrapping_add(k * 0x9e37));
+        amp *= gain;
+        period *= 0.5;
+    }
+    sum
+}
+
+/// Band-limited fractal sum of 3-D value noise (for volumes such as foliage).
+pub fn fbm3(
+    p: [f32; 3],
+    base_period: f32,
+    octaves: u32,
+    gain: f32,
+    footprint: f32,
+    seed: u32,
+) -> f32 {
+    let mut sum = 0.0;
+    let mut amp = 1.0;
+    let mut period = base_period;
+    for k in 0..octaves {
+        let w = aa_weight(period, footprint);
+        if w <= 0.0 {
+            break;
+        }
+        sum += w
+            * amp
+            * value3(
+                p[0] / period,
+                p[1] / period,
+                p[2] / period,
+                seed.wrapping_add(k * 0x9e37),
+            );
+        amp *= gain;
+        period *= 0.5;
+    }
+    sum
+}
+
+/// A box-filtered step from 0 to 1 at `edge` for a sample of width `footprint`: the exact mean
+/// of the step over `[x - fp/2, x + fp/2]` (a linear ramp), so lines and edges of patterns
+/// are anti-aliased instead of stair-stepped.
+#[inline]
+pub fn filtered_step(edge: f32, x: f32, footprint: f32) -> f32 {
+    let fp = footprint.max(1e-6);
+    ((x - edge) / fp + 0.5).clamp(0.0, 1.0)
+}
+
+/// A band-limited "line" pattern: 1 inside lines of width `width` repeating every `period`,
+/// 0 elsewhere, box-filtered by `footprint`; fades to its mean (`width / period`) when the
+/// period shrinks below the footprint limit.
+pub fn filtered_lines(x: f32, period: f32, width: f32, footprint: f32) -> f32 {
+    let mean = width / period;
+    let w = aa_weight(period, footprint);
+    if w <= 0.0 {
+        return mean;
+    }
+    let f = x / period - (x / period).floor(); // [0, 1)
+    let fp = footprint / period;
+    let wr = width / period;
+    // A line occupies [0, wr); two edges (rise at 0 / 1, fall at wr).
+    let v = filtered_step(0.0, f, fp) - filtered_step(wr, f, fp) + filtered_step(1.0, f, fp);
+    mean + w * (v.clamp(0.0, 1.0) - mean)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn octaves_above_the_sampling_limit_vanish() {
+        // A footprint larger than the finest kept period: the sum equals the sum of the
+        // coarse octaves only.
+        let coarse = fbm2(1.3, 2.7, 1.0, 2, 0.5, 0.01, 7);
+        let all = fbm2(1.3, 2.7, 1.0, 10, 0.5, 0.125, 7); // periods ≤ 0.25 fade fully at fp 0.125
+        assert_eq!(coarse, all);
+        assert_eq!(aa_weight(1.0, 0.5), 0.0);
+        assert_eq!(aa_weight(1.0, 0.25), 1.0);
+    }
+
+    #[test]
+    fn noise_is_bounded_and_deterministic() {
+        let mut lo: f32 = 0.0;
+        let mut hi: f32 = 0.0;
+        for i in 0..1000 {
+            let v = gradient2(i as f32 * 0.37, i as f32 * 0.11, 3);
+            lo = lo.min(v);
+            hi = hi.max(v);
+            assert_eq!(v, gradient2(i as f32 * 0.37, i as f32 * 0.11, 3));
+        }
+        assert!(lo >= -1.5 && hi <= 1.5 && hi - lo > 0.8);
+    }
+
+    #[test]
+    fn filtered_lines_average_to_the_duty_cycle() {
+        let n = 10_000;
+        let mean: f32 = (0..n)
+            .map(|i| filtered_lines(i as f32 * 0.0137, 1.0, 0.2, 0.05))
+            .sum::<f32>()
+            / n as f32;
+        assert!((mean - 0.2).abs() < 0.01, "{mean}");
+        assert_eq!(filtered_lines(0.3, 1.0, 0.2, 10.0), 0.2);
+    }
+}

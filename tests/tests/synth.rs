@@ -1,0 +1,190 @@
+//! The synthetic world: same seed ⇒ same bytes, and the challenge masks agree with the geometry
+//! (a labelled pixel's depth is the depth of the thing that produced the label).
+
+use ivslam_host::dataset;
+use ivslam_host::synth::render::{self, dynamic_distance, probe_left};
+use ivslam_host::synth::world::{HitKind, Label};
+use ivslam_host::synth::{self, Resolution, Sequence, SequenceId, Split, Suite};
+use nalgebra::Vector3;
+use std::path::{Path, PathBuf};
+
+fn tmp(name: &str) -> PathBuf {
+    let p = std::env::temp_dir().join(format!("ivslam-synth-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&p);
+    p
+}
+
+fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((
+                    p.strip_prefix(dir).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn same_seed_gives_the_same_bytes() {
+    let id = SequenceId::new(Suite::Challenging, Split::Train, 2).unwrap();
+    let (a, b) = (tmp("a"), tmp("b"));
+    // Generated twice from scratch (not one object written twice).
+    for dir in [&a, &b] {
+        let seq = Sequence::generate(id, Resolution::Qvga, Some(3)).unwrap();
+        synth::write_sequence(&seq, dir, false).unwrap();
+    }
+    let (fa, fb) = (files(&a), files(&b));
+    assert_eq!(
+        fa.len(),
+        3 * 4 + 5,
+        "image_0/1, depth, challenge per frame + 5 text files"
+    );
+    assert_eq!(fa, fb, "two renders of the same sequence differ");
+    // A different sequence differs.
+    let other = Sequence::generate(
+        SequenceId::new(Suite::Challenging, Split::Test, 2).unwrap(),
+        Resolution::Qvga,
+        Some(1),
+    )
+    .unwrap();
+    let f = render::render_frame(&other, 0);
+    let img0 = image::open(a.join("image_0/000000.png"))
+        .unwrap()
+        .to_luma8();
+    assert_ne!(img0.as_raw(), &f.left.image);
+    // The folder is a KITTI sequence our reader opens, with the written camera and poses.
+    let ds = dataset::open(&format!("kitti:{}", a.display())).unwrap();
+    assert_eq!(ds.len(), 3);
+    let seq = Sequence::generate(id, Resolution::Qvga, Some(3)).unwrap();
+    assert!((ds.camera().bf() - seq.camera.bf()).abs() < 1e-9);
+    let gt = ds.ground_truth().unwrap();
+    assert!(gt[0].1.trans.norm() < 1e-12);
+    let rel = seq.motion.world_from_cam(0.0).inverse() * seq.motion.world_from_cam(0.2);
+    assert!((gt[2].1.trans - rel.trans).norm() < 1e-9);
+    let fr = ds.frame(1).unwrap();
+    assert_eq!(fr.left.dimensions(), (320, 240));
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+#[test]
+fn the_length_override_keeps_the_world() {
+    let id = SequenceId::new(Suite::Clean, Split::Test, 1).unwrap();
+    let full = Sequence::generate(id, Resolution::Qvga, None).unwrap();
+    let short = Sequence::generate(id, Resolution::Qvga, Some(5)).unwrap();
+    assert!(full.frames >= synth::MIN_FRAMES && full.frames <= synth::MAX_FRAMES);
+    assert_eq!(
+        render::render_frame(&full, 4).left.image,
+        render::render_frame(&short, 4).left.image
+    );
+    assert!(SequenceId::new(Suite::Clean, Split::Test, 6).is_err());
+    assert!(SequenceId::new(Suite::Clean, Split::Train, 19).is_ok());
+}
+
+/// Depth of the ground plane y = 0 through pixel (u, v), computed from the pose and intrinsics
+/// only (independent of the renderer).
+fn ground_depth(seq: &Sequence, i: usize, u: u32, v: u32) -> Option<f64> {
+    let pose = seq.motion.world_from_cam(seq.frame_time(i));
+    let c = &seq.camera;
+    let dc = Vector3::new(
+        (u as f64 - c.cx()) / c.fx(),
+        (v as f64 - c.cy()) / c.fy(),
+        1.0,
+    );
+    let dw = pose.rot.matrix() * dc;
+    (dw.y < 0.0).then(|| -pose.trans.y / dw.y) // z-depth since dc.z = 1
+}
+
+#[test]
+fn mask_pixels_have_the_depth_of_what_produced_them() {
+    // Challenging/train/2 (car): dynamic 0.93, shadow 0.80, reflection 0.84.
+    let id = SequenceId::new(Suite::Challenging, Split::Train, 2).unwrap();
+    let seq = Sequence::generate(id, Resolution::Qvga, Some(300)).unwrap();
+    assert!(
+        seq.challenges.dynamic > 0.0
+            && seq.challenges.shadow > 0.0
+            && seq.challenges.reflection > 0.0
+    );
+    let mut count = [0usize; 8];
+    for i in (0..300).step_by(15) {
+        let f = render::render_frame(&seq, i);
+        let w = f.left.width;
+        for (k, &l) in f.left.label.iter().enumerate() {
+            let (u, v) = (k as u32 % w, k as u32 / w);
+            let depth = f.left.depth[k] as f64;
+            count[l as usize] += 1;
+            match l {
+                x if x == Label::Dynamic as u8 => {
+                    let (hit, zc, cam, dyns) = probe_left(&seq, i, u, v);
+                    let (t, _) = dynamic_distance(&cam, &dyns, u, v)
+                        .expect("dynamic pixel's ray hits a dynamic object");
+                    assert!(
+                        matches!(hit.map(|h| h.what), Some(HitKind::Dynamic(_))),
+                        "frame {i} ({u},{v})"
+                    );
+                    assert!(
+                        ((t * zc) as f64 - depth).abs() < 1e-4 * depth.max(1.0),
+                        "frame {i} ({u},{v}): {depth} vs {}",
+                        t * zc
+                    );
+                }
+                x if x == Label::Shadow as u8
+                    || x == Label::Reflection as u8
+                    || x == Label::Glare as u8 =>
+                {
+                    let g = ground_depth(&seq, i, u, v)
+                        .expect("floor label on a ray that misses the floor");
+                    assert!(
+                        (g - depth).abs() < 1e-3 * g,
+                        "frame {i} ({u},{v}) label {l}: depth {depth} vs floor {g}"
+                    );
+                }
+                x if x == Label::LowTexture as u8 || x == Label::Repetitive as u8 => {
+                    let (hit, _, _, _) = probe_left(&seq, i, u, v);
+                    let h = hit.expect("texture label on sky");
+                    assert_eq!(h.label as u8, l);
+                }
+                _ => {}
+            }
+        }
+    }
+    eprintln!("labelled pixels over 20 frames: {count:?}");
+    for l in [Label::Dynamic, Label::Shadow, Label::Reflection] {
+        assert!(
+            count[l as usize] > 500,
+            "too few {l:?} pixels ({}) to test",
+            count[l as usize]
+        );
+    }
+}
+
+#[test]
+fn clean_suite_has_no_challenge_pixels_and_rich_texture() {
+    for index in [0, 1] {
+        let id = SequenceId::new(Suite::Clean, Split::Train, index).unwrap();
+        let seq = Sequence::generate(id, Resolution::Qvga, Some(60)).unwrap();
+        let f = render::render_frame(&seq, 59);
+        assert!(f.left.label.iter().all(|&l| l == 0));
+        // Texture: the mean absolute horizontal gradient is well above the noise floor.
+        let w = f.left.width as usize;
+        let img = &f.left.image;
+        let mut g = 0u64;
+        for r in 0..f.left.height as usize {
+            for c in 1..w {
+                g += (img[r * w + c] as i32 - img[r * w + c - 1] as i32).unsigned_abs() as u64;
+            }
+        }
+        let mean = g as f64 / (img.len() - f.left.height as usize) as f64;
+        assert!(mean > 4.0, "sequence {index}: mean |dI/dx| = {mean}");
+    }
+}
