@@ -23,6 +23,8 @@ enum Command {
     Orb(cmd::orb::Args),
     /// Match ORB features between a rectified stereo pair (timed); write u_r and depth per match.
     Stereo(cmd::stereo::Args),
+    /// Render a sequence of the synthetic stereo world (KITTI layout, depth, challenge masks).
+    Synth(cmd::synth::Args),
 }
 
 fn main() {
@@ -32,6 +34,7 @@ fn main() {
         Command::Ba(a) => cmd::ba::run(a),
         Command::Orb(a) => cmd::orb::run(a),
         Command::Stereo(a) => cmd::stereo::run(a),
+        Command::Synth(a) => cmd::synth::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

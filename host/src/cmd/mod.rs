@@ -4,3 +4,4 @@ pub mod audit;
 pub mod ba;
 pub mod orb;
 pub mod stereo;
+pub mod synth;
