@@ -38,14 +38,19 @@
 #[cfg(test)]
 extern crate std;
 
+pub mod ba;
 pub mod camera;
 pub mod costmap;
 pub mod digest;
 pub mod geometry;
 pub mod image;
+pub mod matcher;
 pub mod math;
+pub mod orb;
 pub mod pgm;
 pub mod preset;
 pub mod pyramid;
 pub mod rng;
+pub mod stereo;
+pub mod tracking;
 pub mod workload;

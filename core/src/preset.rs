@@ -8,12 +8,16 @@
 //!
 //! | preset | image | target | features | window | map points |
 //! |---|---|---|---|---|---|
-//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 500 | 5 | 1500 |
+//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 400 | 4 | 800 |
 //! | `Vga` | 640×480 | Cortex-A | 1200 | 7 | 5000 |
 //! | `Kitti` | 1241×376 | Cortex-A | 2000 | 10 | 10000 |
 //!
 //! `STATE_BYTES` of a preset is the sum of its [`Component`]s; for `Qvga` a compile-time
 //! assertion checks that the state plus the reserved stack fits the 1 MiB budget.
+//!
+//! `Qvga` was 500 features / 5 keyframes / 1500 points; with the tracker and the window BA in
+//! the state that came to 1.18 MiB, so it is 400 / 4 / 800 (the map holds two keyframes' worth
+//! of stereo points per window keyframe). The two 8-level pyramids (465 KiB) dominate.
 
 use crate::pyramid::{self, MAX_LEVELS};
 
@@ -134,6 +138,15 @@ macro_rules! define_preset {
             pub const MAX_MAP_POINTS: usize = $mp;
             /// Observations in the BA window (every window keyframe at its feature budget).
             pub const MAX_OBSERVATIONS: usize = WINDOW_KEYFRAMES * MAX_FEATURES;
+            /// Keyframe slots of the window BA: the window plus as many fixed older keyframes
+            /// that see window points (the most recent ones; more are left out).
+            pub const BA_KEYFRAMES: usize = 2 * WINDOW_KEYFRAMES;
+            /// Points the window BA holds (every map point may be a window point).
+            pub const BA_POINTS: usize = MAX_MAP_POINTS;
+            /// The sliding-window BA sized for this preset, in `f32` (the boards' precision;
+            /// see `crate::ba` for the f32-vs-f64 measurement).
+            pub type WindowBa =
+                crate::ba::WindowBa<f32, BA_KEYFRAMES, BA_POINTS, MAX_OBSERVATIONS>;
             /// Costmap grid width, cells.
             pub const COSTMAP_WIDTH: usize = div_ceil(WIDTH, COSTMAP_STRIDE);
             /// Costmap grid height, cells.
@@ -149,13 +162,42 @@ macro_rules! define_preset {
             pub type Plane = crate::image::Plane<PIXELS>;
             /// An image pyramid of the preset's largest size.
             pub type Pyramid = crate::pyramid::Pyramid<PYRAMID_BYTES>;
+            /// Candidate corners the ORB extractor holds per level: 4 per selected corner
+            /// (1 + `RESERVE_PER_SELECTED`) of a budget that is at most the feature budget plus
+            /// 2 per default cell (the minimum of one and the ceiling) at level 0, so the default
+            /// configuration never drops one.
+            pub const ORB_CANDIDATES: usize = (1 + crate::orb::RESERVE_PER_SELECTED)
+                * (MAX_FEATURES + 2 * div_ceil(WIDTH, crate::orb::CELL_PX) * div_ceil(HEIGHT, crate::orb::CELL_PX));
+            /// One image's ORB features at the preset's budget.
+            pub type Features = crate::orb::Features<MAX_FEATURES>;
+            /// The ORB extractor's working memory for the preset's largest image.
+            pub type OrbScratch = crate::orb::OrbScratch<PIXELS, WIDTH, ORB_CANDIDATES>;
+            /// Stereo results for one left feature set.
+            pub type StereoMatches = crate::stereo::StereoMatches<MAX_FEATURES>;
+            /// The stereo matcher's working memory.
+            pub type StereoScratch = crate::stereo::StereoScratch<MAX_FEATURES>;
+
+            /// The stereo tracker sized by this preset.
+            pub type Tracker =
+                crate::tracking::Tracker<MAX_FEATURES, MAX_MAP_POINTS, WINDOW_KEYFRAMES>;
 
             /// The state's parts and their sizes.
             pub const COMPONENTS: &[Component] = &[
                 Component { name: "pyramid (left)", bytes: core::mem::size_of::<Pyramid>() },
                 Component { name: "pyramid (right)", bytes: core::mem::size_of::<Pyramid>() },
+                Component { name: "ORB features (left)", bytes: core::mem::size_of::<Features>() },
+                Component { name: "ORB features (right)", bytes: core::mem::size_of::<Features>() },
+                Component { name: "ORB scratch", bytes: core::mem::size_of::<OrbScratch>() },
+                Component { name: "stereo matches", bytes: core::mem::size_of::<StereoMatches>() },
+                Component { name: "stereo scratch", bytes: core::mem::size_of::<StereoScratch>() },
                 Component { name: "model arena", bytes: MODEL_ARENA_BYTES },
                 Component { name: "costmap grid", bytes: COSTMAP_WIDTH * COSTMAP_HEIGHT },
+                Component { name: Tracker::MEMORY[0].0, bytes: Tracker::MEMORY[0].1 },
+                Component { name: Tracker::MEMORY[1].0, bytes: Tracker::MEMORY[1].1 },
+                Component { name: Tracker::MEMORY[2].0, bytes: Tracker::MEMORY[2].1 },
+                Component { name: Tracker::MEMORY[3].0, bytes: Tracker::MEMORY[3].1 },
+                Component { name: Tracker::MEMORY[4].0, bytes: Tracker::MEMORY[4].1 },
+                Component { name: "window BA (f32)", bytes: core::mem::size_of::<WindowBa>() },
             ];
             /// Sum of [`COMPONENTS`], bytes.
             pub const STATE_BYTES: usize = total_bytes(COMPONENTS);
@@ -185,8 +227,8 @@ macro_rules! define_preset {
 define_preset!(
     /// 320×240 on a Cortex-M7 with 1 MiB of SRAM.
     qvga, "qvga",
-    width: 320, height: 240, features: 500, window: 5,
-    map_points: 1500, arena: 96 * 1024, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
+    width: 320, height: 240, features: 400, window: 4,
+    map_points: 800, arena: 96 * 1024, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
 );
 define_preset!(
     /// 640×480 (EuRoC-class cameras) on a Cortex-A board.

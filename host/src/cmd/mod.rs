@@ -1,3 +1,7 @@
 //! The `ivslam` subcommands, one module each.
 
 pub mod audit;
+pub mod ba;
+pub mod orb;
+pub mod stereo;
+pub mod synth;
