@@ -19,6 +19,8 @@ enum Command {
     Audit(cmd::audit::Args),
     /// Render a sequence of the synthetic stereo world (KITTI layout, depth, challenge masks).
     Synth(cmd::synth::Args),
+    /// Evaluate a trajectory against ground truth (RPE/APE exactly as evo, failures, MDBF).
+    Eval(cmd::eval::Args),
 }
 
 fn main() {
@@ -26,6 +28,7 @@ fn main() {
     let result = match &cli.command {
         Command::Audit(a) => cmd::audit::run(a),
         Command::Synth(a) => cmd::synth::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

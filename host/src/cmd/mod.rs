@@ -1,4 +1,5 @@
 //! The `ivslam` subcommands, one module each.
 
 pub mod audit;
+pub mod eval;
 pub mod synth;

@@ -18,7 +18,7 @@
 //!   (ground-truth path length). Without failures this is exactly evo on the whole trajectory.
 //!   MDBF = distance travelled / number of failures.
 
-// plot: added with `ivslam eval`
+pub mod plot;
 
 use crate::dataset::trajectory::{Pose, Trajectory};
 use anyhow::{bail, Result};
@@ -413,6 +413,8 @@ pub struct SegmentMetrics {
     pub ape_se3_m: Option<Stats>,
     /// APE after Sim(3) alignment, m (None below 3 poses).
     pub ape_sim3_m: Option<Stats>,
+    /// APE without alignment, m.
+    pub ape_unaligned_m: Stats,
 }
 
 /// The figures of one evaluation (JSON field names are part of the interface).
@@ -541,6 +543,7 @@ pub fn evaluate(gt: &Trajectory, est: &Trajectory, cfg: &EvalConfig) -> Result<E
             rpe_rot_deg: sr,
             ape_se3_m: a3,
             ape_sim3_m: a_s,
+            ape_unaligned_m: stats(&ape(&g, &e, Align::None)?.errors_m),
         });
         rpes.push(r);
     }

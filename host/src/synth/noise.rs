@@ -42,6 +42,18 @@ pub fn unit(h: u32) -> f32 {
     (h >> 8) as f32 * (1.0 / 16_777_216.0)
 }
 
+/// `floor` for values well inside the i32 range, without a libm call (x86-64 without SSE4.1
+/// has no rounding instruction).
+#[inline]
+pub fn floor_i32(x: f32) -> i32 {
+    let i = x as i32;
+    if (i as f32) > x {
+        i - 1
+    } else {
+        i
+    }
+}
+
 #[inline]
 fn fade(t: f32) -> f32 {
     t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
@@ -64,9 +76,8 @@ fn grad2(h: u32, x: f32, y: f32) -> f32 {
 
 /// 2-D gradient noise, roughly in [-1, 1], zero mean, period-1 lattice.
 pub fn gradient2(x: f32, y: f32, seed: u32) -> f32 {
-    let xf = x.floor();
-    let yf = y.floor();
-    let (xi, yi) = (xf as i32, yf as i32);
+    let (xi, yi) = (floor_i32(x), floor_i32(y));
+    let (xf, yf) = (xi as f32, yi as f32);
     let (fx, fy) = (x - xf, y - yf);
     let (u, v) = (fade(fx), fade(fy));
     let n00 = grad2(hash2(xi, yi, seed), fx, fy);
@@ -80,8 +91,8 @@ pub fn gradient2(x: f32, y: f32, seed: u32) -> f32 {
 
 /// 3-D value noise in [-1, 1], zero mean, period-1 lattice.
 pub fn value3(x: f32, y: f32, z: f32, seed: u32) -> f32 {
-    let (xf, yf, zf) = (x.floor(), y.floor(), z.floor());
-    let (xi, yi, zi) = (xf as i32, yf as i32, zf as i32);
+    let (xi, yi, zi) = (floor_i32(x), floor_i32(y), floor_i32(z));
+    let (xf, yf, zf) = (xi as f32, yi as f32, zi as f32);
     let (u, v, w) = (fade(x - xf), fade(y - yf), fade(z - zf));
     let c = |dx: i32, dy: i32, dz: i32| unit(hash3(xi + dx, yi + dy, zi + dz, seed)) * 2.0 - 1.0;
     let l = |a: f32, b: f32, t: f32| a + t * (b - a);

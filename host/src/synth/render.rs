@@ -264,7 +264,9 @@ impl Ctx<'_> {
         1.0 - filtered_step(0.7, r.sqrt(), 0.5)
     }
 
-    fn shade(&self, o: &V3, d: &V3, z_of_unit: f32) -> (Shade, Option<Hit>) {
+    /// Shades a ray; with `colour = false` only the hit and the label are computed (the centre
+    /// ray of a pixel), not the texture nor the reflected ray.
+    fn shade(&self, o: &V3, d: &V3, colour: bool) -> (Shade, Option<Hit>) {
         let Some(h) = self.seq.scene.trace(o, d, self.dyns, false) else {
             return (
                 Shade {
@@ -274,11 +276,14 @@ impl Ctx<'_> {
                 None,
             );
         };
-        let _ = z_of_unit;
         // Footprint: distance × sample angle, stretched by the grazing angle.
         let cos_i = h.n.dot(d).abs().max(0.15);
         let footprint = h.t * self.sample_angle / cos_i;
-        let mut value = self.surface_value(&h, footprint);
+        let mut value = if colour {
+            self.surface_value(&h, footprint)
+        } else {
+            0.0
+        };
         let mut label = h.label;
         if h.what == HitKind::Ground {
             let ch = self.ch;
@@ -296,7 +301,7 @@ impl Ctx<'_> {
                 if w > 0.0 {
                     let rd = V3::new(d.x, -d.y, d.z);
                     let refl_w = 0.75 * w * ch.reflection;
-                    if refl_w > 0.0 {
+                    if refl_w > 0.0 && colour {
                         let rv = match self.seq.scene.trace(&h.p, &rd, self.dyns, true) {
                             Some(rh) => {
                                 let fp2 = (h.t + rh.t) * self.sample_angle
@@ -306,9 +311,9 @@ impl Ctx<'_> {
                             None => sky(self.seq, &rd),
                         };
                         value = value * (1.0 - refl_w) + rv * refl_w;
-                        if refl_w > 2.0 * LABEL_THRESHOLD {
-                            label = Label::Reflection;
-                        }
+                    }
+                    if refl_w > 2.0 * LABEL_THRESHOLD {
+                        label = Label::Reflection;
                     }
                     if ch.glare > 0.0 {
                         let mut g = 0.0;
@@ -344,13 +349,13 @@ fn render_view(ctx: &Ctx, w: u32, h: u32) -> (Vec<f32>, Vec<f32>, Vec<u8>) {
                 let (uf, vf) = (u as f32, v as f32);
                 // Centre ray: depth and label.
                 let (d, zc) = ctx.cam.ray(uf, vf);
-                let (sh, hit) = ctx.shade(&ctx.cam.o, &d, zc);
+                let (sh, hit) = ctx.shade(&ctx.cam.o, &d, false);
                 drow[u] = hit.map_or(SKY_DEPTH, |hh| hh.t * zc);
                 lrow[u] = sh.label as u8;
                 let mut acc = 0.0;
                 for &(du, dv) in &SUBSAMPLES {
-                    let (ds, zs) = ctx.cam.ray(uf + du, vf + dv);
-                    acc += ctx.shade(&ctx.cam.o, &ds, zs).0.value;
+                    let (ds, _) = ctx.cam.ray(uf + du, vf + dv);
+                    acc += ctx.shade(&ctx.cam.o, &ds, true).0.value;
                 }
                 crow[u] = acc / SUBSAMPLES.len() as f32;
             }

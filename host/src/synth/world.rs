@@ -120,6 +120,13 @@ impl BoxShape {
 
     /// Nearest entry t > t_min of the ray, with local hit data (face axis, sign).
     pub fn intersect(&self, o: &V3, d: &V3, t_min: f32) -> Option<(f32, usize, f32)> {
+        // Bounding-sphere rejection first (most candidates miss).
+        let oc = o - self.center;
+        let r2 = self.half.norm_squared();
+        let b = oc.dot(d);
+        if oc.norm_squared() - b * b > r2 && oc.norm_squared() > r2 {
+            return None;
+        }
         let lo = self.local_of(&(o - self.center));
         let ld = self.local_of(d);
         let mut t0 = f32::NEG_INFINITY;
@@ -278,6 +285,8 @@ pub struct Scene {
     /// Grid size in cells.
     dims: (i32, i32),
     cells: Vec<Vec<u32>>,
+    /// Highest point of any static object, m (rays above it and rising hit nothing static).
+    top_y: f32,
     /// Seed of the ground textures.
     pub seed: u32,
 }
@@ -330,10 +339,18 @@ impl Scene {
                 }
             }
         }
+        let top_y = objects
+            .iter()
+            .map(|o| match o.shape {
+                Shape::Box(b) => b.center.y + b.half.y,
+                Shape::Sphere(c, r) => c.y + r,
+            })
+            .fold(0.0f32, f32::max);
         Self {
             objects,
             dynamics,
             ceiling_m,
+            top_y,
             origin: lo,
             dims,
             cells,
@@ -400,6 +417,12 @@ impl Scene {
         );
         let mut t_in: f32 = 0.0;
         let mut t_out = best;
+        if d.y > 1e-6 {
+            if o.y > self.top_y {
+                return None;
+            }
+            t_out = t_out.min((self.top_y - o.y) / d.y);
+        }
         for (oc, dc, lo, hi) in [(o.x, d.x, gx0, gx1), (o.z, d.z, gz0, gz1)] {
             if dc.abs() < 1e-12 {
                 if oc < lo || oc > hi {
