@@ -25,6 +25,8 @@ enum Command {
     Stereo(cmd::stereo::Args),
     /// Render a sequence of the synthetic stereo world (KITTI layout, depth, challenge masks).
     Synth(cmd::synth::Args),
+    /// Evaluate a trajectory against ground truth (RPE/APE exactly as evo, failures, MDBF).
+    Eval(cmd::eval::Args),
 }
 
 fn main() {
@@ -35,6 +37,7 @@ fn main() {
         Command::Orb(a) => cmd::orb::run(a),
         Command::Stereo(a) => cmd::stereo::run(a),
         Command::Synth(a) => cmd::synth::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -4,4 +4,5 @@ pub mod audit;
 pub mod ba;
 pub mod orb;
 pub mod stereo;
+pub mod eval;
 pub mod synth;
