@@ -135,6 +135,10 @@ pub fn write_foundation(w: &mut dyn core::fmt::Write, d: &FoundationDigests) -> 
 pub struct Workspace {
     /// Pyramid of the input image.
     pub pyramid: crate::preset::qvga::Pyramid,
+    /// ORB extractor working memory.
+    pub orb_scratch: crate::preset::qvga::OrbScratch,
+    /// ORB features of the input image.
+    pub features: crate::preset::qvga::Features,
 }
 
 impl Default for Workspace {
@@ -148,6 +152,8 @@ impl Workspace {
     pub const fn new() -> Self {
         Self {
             pyramid: Pyramid::new(),
+            orb_scratch: crate::orb::OrbScratch::new(),
+            features: crate::orb::Features::new(),
         }
     }
 }
@@ -159,6 +165,8 @@ pub enum WorkloadError {
     Input(crate::pgm::PgmError),
     /// The image does not fit the workspace.
     Pyramid(PyramidError),
+    /// ORB extraction failed.
+    Orb(crate::orb::OrbError),
     /// Writing the report failed.
     Format,
 }
@@ -168,6 +176,7 @@ impl core::fmt::Display for WorkloadError {
         match self {
             Self::Input(e) => write!(f, "input image: {e}"),
             Self::Pyramid(e) => write!(f, "{e}"),
+            Self::Orb(e) => write!(f, "{e}"),
             Self::Format => write!(f, "could not write the report"),
         }
     }
@@ -194,5 +203,28 @@ pub fn report(
     writeln!(out, "input = {}x{}", image.width(), image.height())?;
     let d = foundation(&image, &mut ws.pyramid).map_err(WorkloadError::Pyramid)?;
     write_foundation(out, &d)?;
+    let (orb, n) = orb_digest(ws)?;
+    writeln!(out, "orb.features = {n}")?;
+    writeln!(out, "digest.orb = {orb:#018x}")?;
     Ok(())
+}
+
+/// Features the ORB workload extracts (the `Qvga` budget).
+pub const ORB_WORKLOAD_FEATURES: usize = crate::preset::qvga::MAX_FEATURES;
+
+/// ORB features (default configuration, no costmap) of the pyramid already in `ws`, reduced to a
+/// digest of every keypoint and descriptor; also returns the feature count.
+pub fn orb_digest(ws: &mut Workspace) -> Result<(u64, usize), WorkloadError> {
+    let cfg = crate::orb::Config::new(ORB_WORKLOAD_FEATURES);
+    crate::orb::extract_into(
+        &ws.pyramid,
+        None,
+        &cfg,
+        &mut ws.orb_scratch,
+        &mut ws.features,
+    )
+    .map_err(WorkloadError::Orb)?;
+    let mut d = Digest::new();
+    ws.features.digest_into(&mut d);
+    Ok((d.value(), ws.features.len()))
 }

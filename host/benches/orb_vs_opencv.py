@@ -31,6 +31,7 @@ VENV = os.path.join(ROOT, "target", "bench-venv")
 EPS_PX = 3.0
 SETS = ["graf", "boat", "bikes", "leuven", "wall"]
 PAIRS = [2, 4]
+EXTRA = os.environ.get("IVSLAM_ORB_ARGS", "").split()
 
 
 def ensure_venv():
@@ -68,7 +69,8 @@ def ours(exe, png, n, repeat=1):
     with tempfile.NamedTemporaryFile(suffix=".csv", delete=False) as f:
         csv = f.name
     out = subprocess.run(
-        [exe, "orb", png, "--nfeatures", str(n), "--repeat", str(repeat), "--out", csv],
+        [exe, "orb", png, "--nfeatures", str(n), "--repeat", str(repeat), "--out", csv]
+        + EXTRA,
         check=True,
         capture_output=True,
         text=True,

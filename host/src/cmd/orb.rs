@@ -21,6 +21,9 @@ pub struct Args {
     /// FAST threshold retried in cells where the first finds nothing (0: no retry).
     #[arg(long, default_value_t = ivslam_core::orb::FAST_MIN_THRESHOLD)]
     pub fast_min_threshold: u8,
+    /// Nominal grid cell side, px (8..=32).
+    #[arg(long, default_value_t = ivslam_core::orb::CELL_PX)]
+    pub cell_px: usize,
     /// Run the extraction (pyramid + features) this many times and print the median time.
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
@@ -46,7 +49,7 @@ pub fn run(a: &Args) -> Result<()> {
         max_features: a.nfeatures,
         fast_threshold: a.fast_threshold,
         fast_min_threshold: a.fast_min_threshold,
-        ..Config::new(a.nfeatures)
+        cell_px: a.cell_px,
     };
     let cm = match &a.costmap {
         Some(p) => Some(Costmap::load(p, img.width, img.height)?),
