@@ -2,7 +2,9 @@
 //! (README: 47823.54998, ½Σρ) within 1e-6 relative, in f64; f32 must stay close (the boards'
 //! precision), and both must improve the poses against the ground truth.
 
-use ivslam_host::ba::{accuracy, se3_from_record, solve_problem, Precision, Problem, Solution};
+use ivslam_host::ba::{
+    accuracy, se3_from_record, solve_problem, Precision, Problem, Schedule, Solution,
+};
 use ivslam_tests::dataset;
 
 /// Ceres 2.1.0's final cost on the problem (shared/data/ba/README.md).
@@ -19,7 +21,7 @@ fn load() -> Option<Problem> {
 
 fn run(problem: &Problem, max_iter: u32, f32: bool) -> Solution {
     let precision = if f32 { Precision::F32 } else { Precision::F64 };
-    solve_problem(problem, max_iter, precision).expect("solve")
+    solve_problem(problem, Schedule::Converge(max_iter), precision).expect("solve")
 }
 
 #[test]
@@ -106,5 +108,72 @@ fn shipped_problem_matches_ceres() {
     assert!(
         max_pos < 1e-3 && max_rot < 1e-3,
         "f32 poses off by {max_pos} m / {max_rot}°"
+    );
+}
+
+/// Pose-only optimisation of every free keyframe of the shipped problem against the true
+/// points, from the file's initial pose, in f32 and f64: the precision the tracker runs in.
+#[test]
+fn pose_only_f32_matches_f64_on_shipped_problem() {
+    use ivslam_core::ba::observation::inv_sigma2_for_level;
+    use ivslam_core::ba::{optimize_pose, Measurement, PoseConfig, PoseObservation};
+    use ivslam_core::math::Real;
+    let Some(problem) = load() else { return };
+    fn observations<T: Real>(problem: &Problem, kf: usize) -> Vec<PoseObservation<T>> {
+        problem
+            .observations
+            .iter()
+            .filter(|o| usize::from(o.keyframe) == kf)
+            .map(|o| {
+                let p = problem.points[o.point as usize].truth;
+                PoseObservation {
+                    point_world: nalgebra::Vector3::new(T::lit(p[0]), T::lit(p[1]), T::lit(p[2])),
+                    measurement: Measurement::Stereo {
+                        u_l: T::lit(o.uv[0]),
+                        v: T::lit(o.uv[1]),
+                        u_r: T::lit(o.uv[2]),
+                    },
+                    inv_sigma2: inv_sigma2_for_level(o.octave),
+                    huber_delta: T::lit(o.delta),
+                }
+            })
+            .collect()
+    }
+    let cam64 = problem.camera::<f64>().unwrap();
+    let cam32 = problem.camera::<f32>().unwrap();
+    let cfg = PoseConfig::default();
+    let (mut worst_pos, mut worst_rot, mut flips, mut total) = (0.0f64, 0.0f64, 0usize, 0usize);
+    for kf in 1..problem.poses.len() {
+        let o64 = observations::<f64>(&problem, kf);
+        let o32 = observations::<f32>(&problem, kf);
+        let init: ivslam_core::geometry::Se3<f64> = se3_from_record(&problem.poses[kf].init);
+        let (mut c64, mut i64_) = (vec![0.0; o64.len()], vec![false; o64.len()]);
+        let (mut c32, mut i32_) = (vec![0.0f32; o32.len()], vec![false; o32.len()]);
+        let r64 = optimize_pose(&cam64, &init, &o64, &cfg, &mut c64, &mut i64_).unwrap();
+        let r32 = optimize_pose(&cam32, &init.cast(), &o32, &cfg, &mut c32, &mut i32_).unwrap();
+        let (a, b) = (r32.cam_from_world.cast::<f64>(), r64.cam_from_world);
+        worst_pos = worst_pos.max((a.inverse().trans - b.inverse().trans).norm());
+        worst_rot = worst_rot.max((a.rot * b.rot.inverse()).log().norm().to_degrees());
+        flips += i64_.iter().zip(&i32_).filter(|(x, y)| x != y).count();
+        total += o64.len();
+        // And the pose is close to the truth (points are exact, pixel noise only).
+        let gt: ivslam_core::geometry::Se3<f64> = se3_from_record(&problem.poses[kf].truth);
+        let err = (b.inverse().trans - gt.inverse().trans).norm();
+        assert!(
+            err < 0.05,
+            "keyframe {kf}: pose-only position error {err} m"
+        );
+    }
+    eprintln!(
+        "pose-only f32 vs f64: position max {worst_pos:.2e} m, rotation max {worst_rot:.2e} deg, \
+         inlier flags differing {flips} of {total}"
+    );
+    assert!(
+        worst_pos < 1e-4 && worst_rot < 1e-3,
+        "{worst_pos} m, {worst_rot}°"
+    );
+    assert!(
+        flips * 1000 <= total,
+        "{flips} of {total} inlier flags differ"
     );
 }

@@ -385,18 +385,42 @@ pub enum Precision {
     F64,
 }
 
-/// Solves `problem` to convergence with Ceres' tolerances (at most `max_iter` iterations), on a
-/// large-stack thread with a freshly allocated [`HostBa`].
-pub fn solve_problem(problem: &Problem, max_iter: u32, precision: Precision) -> Result<Solution> {
+/// Which iteration schedule to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Schedule {
+    /// The robust cost to convergence with Ceres' tolerances, at most this many iterations
+    /// ([`WindowConfig::converge`]).
+    Converge(u32),
+    /// ORB-SLAM2's local-BA schedule: 5 robust, outlier removal, 10 plain
+    /// ([`WindowConfig::default`]).
+    OrbSlam2,
+}
+
+impl Schedule {
+    fn config<T: Real>(self) -> WindowConfig<T> {
+        match self {
+            Self::Converge(n) => WindowConfig::converge(n),
+            Self::OrbSlam2 => WindowConfig::default(),
+        }
+    }
+}
+
+/// Solves `problem` under `schedule` on a large-stack thread with a freshly allocated
+/// [`HostBa`].
+pub fn solve_problem(
+    problem: &Problem,
+    schedule: Schedule,
+    precision: Precision,
+) -> Result<Solution> {
     let p = problem.clone();
     crate::stack::with_core_stack(move || match precision {
         Precision::F32 => {
             let mut ba = Box::new(HostBa::<f32>::new());
-            solve(&p, &mut ba, &WindowConfig::converge(max_iter))
+            solve(&p, &mut ba, &schedule.config())
         }
         Precision::F64 => {
             let mut ba = Box::new(HostBa::<f64>::new());
-            solve(&p, &mut ba, &WindowConfig::converge(max_iter))
+            solve(&p, &mut ba, &schedule.config())
         }
     })
 }

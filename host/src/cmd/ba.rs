@@ -1,6 +1,6 @@
 //! `ivslam ba`: solve a stereo bundle-adjustment problem file with the core's window BA.
 
-use crate::ba::{accuracy, solve_problem, Precision, Problem};
+use crate::ba::{accuracy, solve_problem, Precision, Problem, Schedule};
 use anyhow::{Context, Result};
 use ivslam_core::ba::Termination;
 use std::path::PathBuf;
@@ -21,6 +21,10 @@ pub struct Args {
     /// Largest number of LM iterations (damped solves, accepted or not, as Ceres counts them).
     #[arg(long, default_value_t = 100)]
     pub max_iter: u32,
+    /// Run ORB-SLAM2's local-BA schedule instead (5 robust iterations, drop χ² > 7.815,
+    /// 10 without the kernel; the final cost is then the plain ½Σe² over the kept observations).
+    #[arg(long)]
+    pub orb_slam2: bool,
     /// Solve in single precision (what a Cortex-M7 would run) instead of double.
     #[arg(long)]
     pub f32: bool,
@@ -33,6 +37,7 @@ pub struct Args {
 struct Report {
     problem: String,
     precision: &'static str,
+    schedule: &'static str,
     keyframes: usize,
     points: usize,
     observations: usize,
@@ -68,7 +73,12 @@ pub fn run(args: &Args) -> Result<()> {
     } else {
         Precision::F64
     };
-    let solution = solve_problem(&problem, max_iter, precision)
+    let schedule = if args.orb_slam2 {
+        Schedule::OrbSlam2
+    } else {
+        Schedule::Converge(max_iter)
+    };
+    let solution = solve_problem(&problem, schedule, precision)
         .with_context(|| format!("solving {}", args.problem.display()))?;
     let init_poses: Vec<_> = problem
         .poses
@@ -85,6 +95,11 @@ pub fn run(args: &Args) -> Result<()> {
     let report = Report {
         problem: args.problem.display().to_string(),
         precision: if use_f32 { "f32" } else { "f64" },
+        schedule: if args.orb_slam2 {
+            "orb-slam2 5+10"
+        } else {
+            "converge"
+        },
         keyframes: problem.poses.len(),
         points: problem.points.len(),
         observations: problem.observations.len(),
@@ -106,8 +121,13 @@ pub fn run(args: &Args) -> Result<()> {
         final_accuracy: accuracy(&problem, &solution.poses, &solution.points),
     };
     println!(
-        "problem {}: {} keyframes (pose 0 fixed), {} points, {} stereo observations ({})",
-        report.problem, report.keyframes, report.points, report.observations, report.precision
+        "problem {}: {} keyframes (pose 0 fixed), {} points, {} stereo observations ({}, {})",
+        report.problem,
+        report.keyframes,
+        report.points,
+        report.observations,
+        report.precision,
+        report.schedule
     );
     println!("initial cost  {:.10e}  (½Σρ)", report.initial_cost);
     println!("final cost    {:.10e}  (½Σρ)", report.final_cost);
