@@ -432,6 +432,63 @@ mod tests {
     }
 
     #[test]
+    fn per_observation_delta_beats_uniform_delta() {
+        // A share of the observations comes from an unreliable region (a consistent shift, as
+        // from a moving object); the costmap gives them q = 0.05. Cases: 30 % shifted by 3 px
+        // (near the gate, where the kernel matters most), 50 % shifted by 12 px.
+        let t = truth();
+        let c = cam::<f64>();
+        for (n_bad, shift) in [(60usize, 3.0), (100, 12.0)] {
+            let mut s = scene(&t, 200, 1.0, 0, 13);
+            for (_, m, bad) in s.iter_mut().take(n_bad) {
+                *bad = true;
+                match m {
+                    Measurement::Stereo { u_l, u_r, .. } => {
+                        *u_l += shift;
+                        *u_r += shift;
+                    }
+                    Measurement::Mono { u, .. } => *u += shift,
+                }
+            }
+            let solve = |obs: &[PoseObservation<f64>]| {
+                let (mut x2, mut inl) = (vec![0.0; obs.len()], vec![false; obs.len()]);
+                let r = optimize_pose(
+                    &c,
+                    &perturbed(),
+                    obs,
+                    &PoseConfig::default(),
+                    &mut x2,
+                    &mut inl,
+                )
+                .unwrap();
+                (r.cam_from_world * t.inverse()).log().norm()
+            };
+            let with_q = |q_bad: f64| -> Vec<_> {
+                s.iter()
+                    .map(|(p, m, bad)| {
+                        PoseObservation::new(*p, *m, 0, if *bad { q_bad } else { 1.0 })
+                    })
+                    .collect()
+            };
+            // The same frame without the shifted observations: the noise floor.
+            let clean: Vec<_> = s[n_bad..]
+                .iter()
+                .map(|(p, m, _)| PoseObservation::new(*p, *m, 0, 1.0))
+                .collect();
+            let floor = solve(&clean);
+            let (uniform, informed) = (solve(&with_q(1.0)), solve(&with_q(0.05)));
+            assert!(
+                informed < 0.5 * uniform,
+                "{n_bad} shifted by {shift}: per-observation {informed} vs uniform {uniform}"
+            );
+            assert!(
+                informed < 1.6 * floor,
+                "{n_bad} shifted by {shift}: per-observation {informed} vs floor {floor}"
+            );
+        }
+    }
+
+    #[test]
     fn f32_matches_f64() {
         let t = truth();
         let s = scene(&t, 120, 1.0, 10, 11);
