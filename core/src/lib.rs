@@ -22,6 +22,9 @@
 //! 7. [`workload`]: reference computations reduced to digests, run identically by the firmware,
 //!    the AArch64 probe and the x86 tests.
 //!
+//! 8. [`ba`]: bundle adjustment — pose-only optimisation for tracking and the sliding-window BA
+//!    (Schur complement, fixed memory), both with IV-SLAM's per-observation Huber threshold.
+//!
 //! Stages of the frame pipeline (ORB extraction, stereo matching, costmap inference, tracking,
 //! bundle adjustment) are added on top of these, each as its own module.
 

@@ -37,10 +37,39 @@
 //! ## Precision
 //!
 //! Everything is generic over [`crate::math::Real`]. Measured on the shipped 10-keyframe,
-//! 1000-point KITTI-like problem (BENCHMARKS.md, "Bundle adjustment vs Ceres"): see
-//! [`window`] for the figures. The tracker runs pose-only in `f32` (the Cortex-M7's FPU is single
-//! precision); the window BA is `f32` on the boards and `f64` in the host's `ivslam ba`, which
-//! has to match Ceres to 1e-6 relative.
+//! 1000-point KITTI-like problem (BENCHMARKS.md, "Bundle adjustment vs Ceres"), f32 against f64:
+//! window BA to convergence, final cost 4.7e-7 relative apart, poses ≤ 2.2e-6 m / 4.7e-6°;
+//! ORB-SLAM2's 5 + 10 schedule, cost 8e-7 apart, same accuracy; pose-only on every keyframe,
+//! poses ≤ 1.1e-6 m apart and no inlier flag differs. Both stages therefore run in **f32** on
+//! the boards (`preset::*::WindowBa`; the Cortex-M7's FPU is single precision, f64 is
+//! soft-float there). The host's `ivslam ba` uses f64: matching Ceres to 1e-6 needs it, and f32
+//! cannot meet a 1e-8 function tolerance (its cost evaluation is noisier than that).
+//!
+//! ## Example (tracking)
+//!
+//! ```
+//! use ivslam_core::ba::{optimize_pose, Measurement, PoseConfig, PoseObservation};
+//! use ivslam_core::camera::StereoCamera;
+//! use ivslam_core::geometry::Se3;
+//! use nalgebra::Vector3;
+//!
+//! let cam = StereoCamera::new(458.0f32, 458.0, 160.0, 120.0, 0.11).unwrap();
+//! let truth = Se3::<f32>::identity();
+//! let obs: Vec<PoseObservation<f32>> = (0..30)
+//!     .map(|i| {
+//!         let p = Vector3::new((i % 6) as f32 - 2.5, (i / 6) as f32 - 2.0, 4.0 + (i % 4) as f32);
+//!         let z = cam.project_stereo(&truth.act(&p)).unwrap();
+//!         let m = Measurement::Stereo { u_l: z.x, v: z.y, u_r: z.z };
+//!         PoseObservation::new(p, m, 0, 1.0) // level 0, costmap quality q = 1
+//!     })
+//!     .collect();
+//! let (mut chi2, mut inlier) = ([0.0f32; 30], [false; 30]);
+//! let start = Se3::exp(&nalgebra::Vector6::new(0.05, 0.0, -0.1, 0.0, 0.01, 0.0));
+//! let r = optimize_pose(&cam, &start, &obs, &PoseConfig::default(), &mut chi2, &mut inlier)
+//!     .unwrap();
+//! assert_eq!(r.inliers, 30);
+//! assert!(r.cam_from_world.trans.norm() < 1e-3);
+//! ```
 
 pub mod observation;
 pub mod pose;

@@ -35,10 +35,16 @@
 //! [`BaError::NoObservations`]; every keyframe fixed optimises only the points; a step that puts a
 //! used observation behind its camera is rejected. Nothing panics and nothing allocates.
 //!
-//! ## Precision (measured on the shipped problem, BENCHMARKS.md)
+//! ## Precision
 //!
-//! See `BENCHMARKS.md` ("Bundle adjustment vs Ceres") for the f32-vs-f64 figures; the summary is
-//! in [`crate::ba`].
+//! `f32` on the boards, `f64` in the host tool; the measurement behind the choice is in
+//! [`crate::ba`] and BENCHMARKS.md.
+//!
+//! ## Memory
+//!
+//! `size_of::<WindowBa<T, KF, P, O>>()` ≈ `O·(|obs| + |T| + 5) + P·(2·3|T| + 8) + 36|T|·KF²`
+//! plus small per-keyframe tables; `ivslam audit` prints the preset sizes (Qvga, f32: 163 KiB).
+//! The stack holds two `KF`-entry point blocks (≈ 74·KF bytes in f32).
 
 use super::observation::{chi2, inv_sigma2_for_level, linearize, residual, Measurement};
 use super::robust::{chi2_95, huber_delta, kernel};
