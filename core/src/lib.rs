@@ -39,6 +39,7 @@
 extern crate std;
 
 pub mod camera;
+pub mod cnn;
 pub mod costmap;
 pub mod digest;
 pub mod geometry;

@@ -1,0 +1,192 @@
+//! Faster kernels, bit-identical to the references in [`super::ops`].
+//!
+//! Same arithmetic, reorganised for speed without `unsafe` or SIMD intrinsics: the input patch
+//! (or pixel) is centred once (`x − z_in` into a small `i16` buffer on the stack, padding taps
+//! are 0, which equals skipping them), and the innermost loop is a contiguous dot product over
+//! input channels (conv, pointwise) or a contiguous pass over channels (depthwise) that compilers
+//! vectorise. Accumulation wraps like the reference (`i32` modular sums are order-independent),
+//! so results are bit-identical; the tests in `cnn::tests` check it on random tensors.
+//!
+//! Layers wider than [`MAX_FAST_CHANNELS`] fall back to the reference kernels.
+
+use super::ops::{self, w8, Activation, KernelError, Layer, Shape};
+use super::quant;
+
+/// Widest layer (input channels of a conv/pointwise, channels of a depthwise) the fast kernels
+/// take; its stack buffers are `9 · MAX_FAST_CHANNELS` `i16` (2.3 KiB) and as many `i32`.
+pub const MAX_FAST_CHANNELS: usize = 128;
+
+#[inline(always)]
+fn dot(w: &[u8], x: &[i16]) -> i32 {
+    let mut acc = 0i32;
+    for (&a, &b) in w.iter().zip(x) {
+        acc = acc.wrapping_add(w8(a) * i32::from(b));
+    }
+    acc
+}
+
+fn conv3x3_impl<T: Activation>(
+    src: &[T],
+    row_stride: usize,
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    let cin = s.c;
+    if cin > MAX_FAST_CHANNELS {
+        return ops::conv3x3(src, row_stride, s, out, cout, layer);
+    }
+    let wlen = cout.checked_mul(9 * cin).ok_or(KernelError)?;
+    let os = ops::check_3x3(src, row_stride, s, out, cout, wlen, layer)?;
+    let k = 9 * cin;
+    let mut patch = [0i16; 9 * MAX_FAST_CHANNELS];
+    let patch = &mut patch[..k];
+    let zp = layer.in_zp;
+    for oy in 0..os.h {
+        for ox in 0..os.w {
+            // Gather the centred 3×3×cin patch; padding stays 0.
+            for ky in 0..3 {
+                let iy = (oy * layer.stride + ky) as isize - 1;
+                for kx in 0..3 {
+                    let ix = (ox * layer.stride + kx) as isize - 1;
+                    let dst = &mut patch[(ky * 3 + kx) * cin..(ky * 3 + kx + 1) * cin];
+                    if iy < 0 || ix < 0 || iy >= s.h as isize || ix >= s.w as isize {
+                        dst.fill(0);
+                    } else {
+                        let base = iy as usize * row_stride + ix as usize * cin;
+                        for (d, &v) in dst.iter_mut().zip(&src[base..base + cin]) {
+                            *d = (v.v() - zp) as i16;
+                        }
+                    }
+                }
+            }
+            let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
+            for (co, y) in o.iter_mut().enumerate() {
+                let (bias, m) = layer.channels.get(co);
+                let acc = bias.wrapping_add(dot(&layer.weights[co * k..(co + 1) * k], patch));
+                *y = quant::to_i8(acc, m, layer.out.zero_point, layer.out.lo, layer.out.hi);
+            }
+        }
+    }
+    Ok(os)
+}
+
+/// [`ops::conv3x3`] on the `u8` image, fast.
+pub fn conv3x3_image(
+    src: &[u8],
+    row_stride: usize,
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    conv3x3_impl(src, row_stride, s, out, cout, layer)
+}
+
+/// [`ops::conv3x3`] on an int8 tensor, fast.
+pub fn conv3x3(
+    src: &[i8],
+    row_stride: usize,
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    conv3x3_impl(src, row_stride, s, out, cout, layer)
+}
+
+/// [`ops::depthwise3x3`], fast: per output pixel, a contiguous pass over channels per tap.
+pub fn depthwise3x3(
+    src: &[i8],
+    s: Shape,
+    out: &mut [i8],
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    let c = s.c;
+    if c > MAX_FAST_CHANNELS {
+        return ops::depthwise3x3(src, s, out, layer);
+    }
+    let wlen = c.checked_mul(9).ok_or(KernelError)?;
+    let os = ops::check_3x3(src, s.w * c, s, out, c, wlen, layer)?;
+    let mut bias = [0i32; MAX_FAST_CHANNELS];
+    for (ch, b) in bias[..c].iter_mut().enumerate() {
+        *b = layer.channels.get(ch).0;
+    }
+    let mut acc = [0i32; MAX_FAST_CHANNELS];
+    let acc = &mut acc[..c];
+    let zp = layer.in_zp;
+    for oy in 0..os.h {
+        for ox in 0..os.w {
+            acc.copy_from_slice(&bias[..c]);
+            for ky in 0..3 {
+                let iy = (oy * layer.stride + ky) as isize - 1;
+                if iy < 0 || iy >= s.h as isize {
+                    continue;
+                }
+                for kx in 0..3 {
+                    let ix = (ox * layer.stride + kx) as isize - 1;
+                    if ix < 0 || ix >= s.w as isize {
+                        continue;
+                    }
+                    let base = (iy as usize * s.w + ix as usize) * c;
+                    let x = &src[base..base + c];
+                    let w = &layer.weights[(ky * 3 + kx) * c..(ky * 3 + kx + 1) * c];
+                    for ((a, &xv), &wv) in acc.iter_mut().zip(x).zip(w) {
+                        *a = a.wrapping_add(w8(wv) * (i32::from(xv) - zp));
+                    }
+                }
+            }
+            let o = &mut out[(oy * os.w + ox) * c..(oy * os.w + ox + 1) * c];
+            for (ch, (y, &a)) in o.iter_mut().zip(acc.iter()).enumerate() {
+                let (_, m) = layer.channels.get(ch);
+                *y = quant::to_i8(a, m, layer.out.zero_point, layer.out.lo, layer.out.hi);
+            }
+        }
+    }
+    Ok(os)
+}
+
+/// [`ops::pointwise`], fast: the pixel is centred once, then one dot product per output channel.
+pub fn pointwise(
+    src: &[i8],
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    let cin = s.c;
+    if cin > MAX_FAST_CHANNELS {
+        return ops::pointwise(src, s, out, cout, layer);
+    }
+    let os = Shape::new(s.h, s.w, cout);
+    let n_in = s.len().ok_or(KernelError)?;
+    let n_out = os.len().ok_or(KernelError)?;
+    if s.is_empty()
+        || cout == 0
+        || layer.stride != 1
+        || src.len() < n_in
+        || out.len() < n_out
+        || Some(layer.weights.len()) != cout.checked_mul(cin)
+        || layer.channels.len() != cout
+    {
+        return Err(KernelError);
+    }
+    let mut x = [0i16; MAX_FAST_CHANNELS];
+    let x = &mut x[..cin];
+    let zp = layer.in_zp;
+    for (px, o) in src[..n_in]
+        .chunks_exact(cin)
+        .zip(out[..n_out].chunks_exact_mut(cout))
+    {
+        for (d, &v) in x.iter_mut().zip(px) {
+            *d = (i32::from(v) - zp) as i16;
+        }
+        for (co, y) in o.iter_mut().enumerate() {
+            let (bias, m) = layer.channels.get(co);
+            let acc = bias.wrapping_add(dot(&layer.weights[co * cin..(co + 1) * cin], x));
+            *y = quant::to_i8(acc, m, layer.out.zero_point, layer.out.lo, layer.out.hi);
+        }
+    }
+    Ok(os)
+}

@@ -1,0 +1,643 @@
+//! Tests of the runtime: kernels against references, the format's errors, fuzzing, golden bytes.
+
+use super::format::{self, tag};
+use super::ops::{self, AddQuant, Channels, Layer, OutQuant, Shape};
+use super::quant::Multiplier;
+use super::*;
+use crate::rng::Rng;
+use proptest::prelude::*;
+use std::vec;
+use std::vec::Vec;
+
+/// A minimal encoder of the wire format (the host's is postcard + serde; the golden-bytes test
+/// pins both to the same bytes).
+#[derive(Default)]
+pub(crate) struct Enc(pub Vec<u8>);
+
+impl Enc {
+    fn varint(&mut self, mut v: u64) -> &mut Self {
+        loop {
+            let b = (v & 0x7f) as u8;
+            v >>= 7;
+            if v == 0 {
+                self.0.push(b);
+                return self;
+            }
+            self.0.push(b | 0x80);
+        }
+    }
+    fn u8(&mut self, v: u8) -> &mut Self {
+        self.0.push(v);
+        self
+    }
+    fn i8(&mut self, v: i8) -> &mut Self {
+        self.u8(v as u8)
+    }
+    fn i32(&mut self, v: i32) -> &mut Self {
+        self.varint(u64::from(((v << 1) ^ (v >> 31)) as u32))
+    }
+    fn bytes(&mut self, b: &[u8]) -> &mut Self {
+        self.varint(b.len() as u64);
+        self.0.extend_from_slice(b);
+        self
+    }
+}
+
+#[derive(Clone, Debug)]
+pub(crate) struct ConvSpec {
+    pub kind: u32,
+    pub input: u8,
+    pub stride: u8,
+    pub cout: u16,
+    pub in_zp: i8,
+    pub out: OutQuant,
+    pub weights: Vec<u8>,
+    pub channels: Vec<u8>,
+}
+
+#[derive(Clone, Debug)]
+pub(crate) enum OpSpec {
+    Conv(ConvSpec),
+    Add(u8, u8, AddQuant),
+    Sigmoid(u8, Vec<u8>),
+}
+
+pub(crate) fn encode(h: u16, w: u16, ops: &[OpSpec]) -> Vec<u8> {
+    let mut e = Enc::default();
+    e.0.extend_from_slice(&format::MAGIC);
+    e.varint(u64::from(format::VERSION))
+        .varint(u64::from(h))
+        .varint(u64::from(w))
+        .varint(ops.len() as u64);
+    let mult = |e: &mut Enc, m: Multiplier| {
+        e.i32(m.mantissa).i8(m.shift);
+    };
+    let outq = |e: &mut Enc, q: OutQuant| {
+        e.i8(q.zero_point).i8(q.lo).i8(q.hi);
+    };
+    for op in ops {
+        match op {
+            OpSpec::Conv(c) => {
+                e.varint(u64::from(c.kind))
+                    .u8(c.input)
+                    .u8(c.stride)
+                    .varint(u64::from(c.cout))
+                    .i8(c.in_zp);
+                outq(&mut e, c.out);
+                e.bytes(&c.weights).bytes(&c.channels);
+            }
+            OpSpec::Add(a, b, q) => {
+                e.varint(u64::from(tag::ADD))
+                    .u8(*a)
+                    .u8(*b)
+                    .i8(q.a_zp)
+                    .i8(q.b_zp);
+                mult(&mut e, q.a_mult);
+                mult(&mut e, q.b_mult);
+                mult(&mut e, q.out_mult);
+                outq(&mut e, q.out);
+            }
+            OpSpec::Sigmoid(t, table) => {
+                e.varint(u64::from(tag::SIGMOID)).u8(*t).bytes(table);
+            }
+        }
+    }
+    let c = format::checksum(&e.0);
+    e.0.extend_from_slice(&c.to_le_bytes());
+    e.0
+}
+
+/// Re-seals a (mutated) blob with a correct checksum so the fuzzer reaches the op parser.
+fn reseal(blob: &mut Vec<u8>) {
+    if blob.len() >= 8 {
+        let n = blob.len() - 8;
+        let c = format::checksum(&blob[..n]);
+        blob[n..].copy_from_slice(&c.to_le_bytes());
+    }
+}
+
+fn channel_table(rng: &mut Rng, n: usize, m_lo: f64, m_hi: f64, bias: i32) -> Vec<u8> {
+    let mut v = Vec::new();
+    for _ in 0..n {
+        let b = rng.below(2 * bias as u32 + 1) as i32 - bias;
+        let m = Multiplier::from_f64(m_lo + (m_hi - m_lo) * f64::from(rng.next_f32())).unwrap();
+        v.extend_from_slice(&b.to_le_bytes());
+        v.extend_from_slice(&m.mantissa.to_le_bytes());
+        v.push(m.shift as u8);
+    }
+    v
+}
+
+fn rand_bytes(rng: &mut Rng, n: usize) -> Vec<u8> {
+    (0..n).map(|_| (rng.next_u32() >> 24) as u8).collect()
+}
+
+fn rand_out(rng: &mut Rng, relu: bool) -> OutQuant {
+    let zp = (rng.below(80) as i32 - 40) as i8;
+    if relu {
+        OutQuant {
+            zero_point: zp,
+            lo: zp,
+            hi: (i32::from(zp) + 60 + rng.below(60) as i32).min(127) as i8,
+        }
+    } else {
+        OutQuant {
+            zero_point: zp,
+            lo: -128,
+            hi: 127,
+        }
+    }
+}
+
+pub(crate) fn conv_spec(
+    rng: &mut Rng,
+    kind: u32,
+    input: u8,
+    cin: usize,
+    cout: usize,
+    stride: u8,
+    in_zp: i8,
+) -> ConvSpec {
+    let (wn, cn) = match kind {
+        tag::CONV3X3 => (9 * cin * cout, cout),
+        tag::DEPTHWISE3X3 => (9 * cin, cin),
+        _ => (cin * cout, cout),
+    };
+    // Multipliers that keep outputs mostly in range: ~1 / (sqrt(fan_in) · 200).
+    let fan = (wn / cn) as f64;
+    let m = 1.0 / (fan.sqrt() * 200.0);
+    ConvSpec {
+        kind,
+        input,
+        stride,
+        cout: cn as u16,
+        in_zp,
+        out: {
+            let relu = rng.below(2) == 0;
+            rand_out(rng, relu)
+        },
+        weights: rand_bytes(rng, wn),
+        channels: channel_table(rng, cn, m * 0.5, m * 2.0, 2000),
+    }
+}
+
+fn sigmoid_table() -> Vec<u8> {
+    (0..256)
+        .map(|i| {
+            let x = (i as f64 - 128.0) / 16.0;
+            (255.0 / (1.0 + libm::exp(-x)) + 0.5) as u8
+        })
+        .collect()
+}
+
+fn add_quant(rng: &mut Rng, a_zp: i8, b_zp: i8) -> AddQuant {
+    let m = |x: f64| Multiplier::from_f64(x).unwrap();
+    let ra = 0.3 + 0.2 * f64::from(rng.next_f32());
+    AddQuant {
+        a_zp,
+        b_zp,
+        a_mult: m(ra),
+        b_mult: m(0.5),
+        out_mult: m(1.0 / f64::from(1u32 << 20) * 1.3),
+        out: rand_out(rng, false),
+    }
+}
+
+/// A small MobileNetV2-shaped network: stem s2, dw s2, pw, inverted residual, dw s2, head.
+pub(crate) fn small_net(seed: u64, h: u16, w: u16) -> Vec<u8> {
+    let mut rng = Rng::new(seed);
+    let c1 = conv_spec(&mut rng, tag::CONV3X3, 0, 1, 6, 2, 0);
+    let c2 = conv_spec(&mut rng, tag::DEPTHWISE3X3, 1, 6, 6, 2, c1.out.zero_point);
+    let c3 = conv_spec(&mut rng, tag::POINTWISE, 2, 6, 8, 1, c2.out.zero_point);
+    let c4 = conv_spec(&mut rng, tag::POINTWISE, 3, 8, 16, 1, c3.out.zero_point);
+    let c5 = conv_spec(&mut rng, tag::DEPTHWISE3X3, 4, 16, 16, 1, c4.out.zero_point);
+    let c6 = conv_spec(&mut rng, tag::POINTWISE, 5, 16, 8, 1, c5.out.zero_point);
+    let add = add_quant(&mut rng, c3.out.zero_point, c6.out.zero_point);
+    let c8 = conv_spec(&mut rng, tag::DEPTHWISE3X3, 7, 8, 8, 2, add.out.zero_point);
+    let c9 = conv_spec(&mut rng, tag::CONV3X3, 8, 8, 1, 1, c8.out.zero_point);
+    encode(
+        h,
+        w,
+        &[
+            OpSpec::Conv(c1),
+            OpSpec::Conv(c2),
+            OpSpec::Conv(c3),
+            OpSpec::Conv(c4),
+            OpSpec::Conv(c5),
+            OpSpec::Conv(c6),
+            OpSpec::Add(3, 6, add),
+            OpSpec::Conv(c8),
+            OpSpec::Conv(c9),
+            OpSpec::Sigmoid(9, sigmoid_table()),
+        ],
+    )
+}
+
+fn image(w: usize, h: usize, seed: u64) -> Vec<u8> {
+    let mut px = vec![0u8; w * h];
+    crate::workload::test_pattern(&mut px, w, h, seed);
+    px
+}
+
+fn run(blob: &[u8], px: &[u8], w: usize, h: usize, kernels: Kernels) -> Vec<u8> {
+    let m = Model::parse(blob).unwrap();
+    let img = ImageView::packed(px, w, h).unwrap();
+    let mut arena = vec![0i8; m.arena_bytes()];
+    let mut out = vec![0u8; m.output_shape().len().unwrap()];
+    let st = m
+        .run_into(&img, &mut arena, &mut out, &Config { kernels })
+        .unwrap();
+    assert_eq!(st.macs, m.macs());
+    out
+}
+
+#[test]
+fn small_net_runs_fast_equals_reference() {
+    let (w, h) = (40usize, 24usize);
+    let blob = small_net(7, h as u16, w as u16);
+    let m = Model::parse(&blob).unwrap();
+    assert_eq!(m.output_shape(), Shape::new(3, 5, 1));
+    let px = image(w, h, 3);
+    let a = run(&blob, &px, w, h, Kernels::Reference);
+    let b = run(&blob, &px, w, h, Kernels::Fast);
+    assert_eq!(a, b);
+    // Not degenerate: the grid varies.
+    assert!(a.iter().max() != a.iter().min(), "{a:?}");
+}
+
+#[test]
+fn arena_plan_keeps_live_tensors_disjoint() {
+    let blob = small_net(1, 24, 40);
+    let m = Model::parse(&blob).unwrap();
+    let n = m.ops().len();
+    let mut last = [0usize; MAX_TENSORS];
+    for (i, op) in m.ops().iter().enumerate() {
+        for t in op_inputs(op).into_iter().flatten() {
+            last[usize::from(t)] = i;
+        }
+    }
+    let mut need = 0;
+    for t in 1..n {
+        let (a0, a1) = m.range(t);
+        need = need.max(a1);
+        for u in 1..t {
+            let (b0, b1) = m.range(u);
+            let together = u - 1 <= last[t].max(t - 1) && t - 1 <= last[u].max(u - 1);
+            if together {
+                assert!(
+                    a1 <= b0 || b1 <= a0,
+                    "tensors {u} and {t} overlap while alive"
+                );
+            }
+        }
+    }
+    assert_eq!(need, m.arena_bytes());
+    // Smaller than keeping every tensor.
+    let all: usize = (1..n)
+        .map(|t| m.tensor_shape(t).unwrap().len().unwrap())
+        .sum();
+    assert!(m.arena_bytes() < all);
+}
+
+#[test]
+fn conv_reference_matches_hand_computation() {
+    // 1-channel 3×3 image, one output channel, all weights 1, bias 0, multiplier 1/2.
+    let px = [1u8, 2, 3, 4, 5, 6, 7, 8, 9];
+    let ch = {
+        let mut v = Vec::new();
+        v.extend_from_slice(&0i32.to_le_bytes());
+        v.extend_from_slice(&(1i32 << 30).to_le_bytes());
+        v.push(0);
+        v
+    };
+    let layer = Layer {
+        weights: &[1u8; 9],
+        channels: Channels::new(&ch, 1).unwrap(),
+        in_zp: 0,
+        out: OutQuant {
+            zero_point: -10,
+            lo: -128,
+            hi: 127,
+        },
+        stride: 1,
+    };
+    let mut out = [0i8; 9];
+    ops::conv3x3(&px, 3, Shape::new(3, 3, 1), &mut out, 1, &layer).unwrap();
+    // Centre: sum 45 → 22.5 → 23 (half away from zero) − 10 = 13. Corner (0,0): 1+2+4+5 = 12 → 6 − 10.
+    assert_eq!(out[4], 13);
+    assert_eq!(out[0], -4);
+    // Stride 2 on a 3×3 input gives 2×2, top-left equal to stride 1's.
+    let mut o2 = [0i8; 4];
+    let l2 = Layer { stride: 2, ..layer };
+    let s = ops::conv3x3(&px, 3, Shape::new(3, 3, 1), &mut o2, 1, &l2).unwrap();
+    assert_eq!(s, Shape::new(2, 2, 1));
+    assert_eq!(o2, [out[0], out[2], out[6], out[8]]);
+    // Wrong sizes are an error, not a panic.
+    assert!(ops::conv3x3(&px[..8], 3, Shape::new(3, 3, 1), &mut out, 1, &layer).is_err());
+    assert!(ops::pointwise(&[0i8; 3], Shape::new(1, 1, 3), &mut [0i8; 1], 2, &layer).is_err());
+}
+
+#[test]
+fn add_rescales_both_inputs() {
+    let m = |x: f64| Multiplier::from_f64(x).unwrap();
+    // s_a = 0.1, s_b = 0.05, s_out = 0.1: out = a_real + b_real in units of 0.1.
+    let q = AddQuant {
+        a_zp: 10,
+        b_zp: -20,
+        a_mult: m(0.1 / 0.2),
+        b_mult: m(0.05 / 0.2),
+        out_mult: m(0.2 / (f64::from(1u32 << 20) * 0.1)),
+        out: OutQuant {
+            zero_point: 0,
+            lo: -128,
+            hi: 127,
+        },
+    };
+    let a = [20i8, 10, -100, 127];
+    let b = [0i8, -20, 100, 127];
+    let mut o = [0i8; 4];
+    ops::add(&a, &b, &mut o, &q).unwrap();
+    // a: (20−10)·0.1 = 1.0, b: 20·0.05 = 1.0 → 2.0 = 20. Then 0, (−110·0.1 + 120·0.05) = −5 → −50.
+    assert_eq!(o, [20, 0, -50, 127]);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn fast_kernels_are_bit_identical(seed in any::<u64>(), h in 1usize..9, w in 1usize..11,
+                                      cin in 1usize..20, cout in 1usize..20, s2 in any::<bool>()) {
+        let mut rng = Rng::new(seed);
+        let stride = if s2 { 2 } else { 1 };
+        let src: Vec<i8> = rand_bytes(&mut rng, h * w * cin).into_iter().map(|b| b as i8).collect();
+        let img = rand_bytes(&mut rng, h * (w + 3));
+        let zp = (rng.below(256) as i32 - 128) as i8;
+        let shape = Shape::new(h, w, cin);
+        for kind in [tag::CONV3X3, tag::DEPTHWISE3X3, tag::POINTWISE] {
+            let st = if kind == tag::POINTWISE { 1 } else { stride };
+            let spec = conv_spec(&mut rng, kind, 1, cin, cout, st, zp);
+            let layer = Layer {
+                weights: &spec.weights,
+                channels: Channels::new(&spec.channels, usize::from(spec.cout)).unwrap(),
+                in_zp: i32::from(zp),
+                out: spec.out,
+                stride: usize::from(st),
+            };
+            let co = usize::from(spec.cout);
+            let n = shape.strided(usize::from(st), co).len().unwrap();
+            let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+            match kind {
+                tag::CONV3X3 => {
+                    ops::conv3x3(&src, w * cin, shape, &mut a, co, &layer).unwrap();
+                    fast::conv3x3(&src, w * cin, shape, &mut b, co, &layer).unwrap();
+                    prop_assert_eq!(&a, &b);
+                    // The u8 image path, with a row stride wider than the image.
+                    if cin == 1 {
+                        let l0 = Layer { in_zp: 0, ..layer };
+                        ops::conv3x3(&img, w + 3, shape, &mut a, co, &l0).unwrap();
+                        fast::conv3x3_image(&img, w + 3, shape, &mut b, co, &l0).unwrap();
+                        prop_assert_eq!(&a, &b);
+                    }
+                }
+                tag::DEPTHWISE3X3 => {
+                    ops::depthwise3x3(&src, shape, &mut a, &layer).unwrap();
+                    fast::depthwise3x3(&src, shape, &mut b, &layer).unwrap();
+                    prop_assert_eq!(&a, &b);
+                }
+                _ => {
+                    ops::pointwise(&src, shape, &mut a, co, &layer).unwrap();
+                    fast::pointwise(&src, shape, &mut b, co, &layer).unwrap();
+                    prop_assert_eq!(&a, &b);
+                }
+            }
+        }
+    }
+
+    /// Random bytes never panic the parser.
+    #[test]
+    fn fuzz_random_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..512), magic in any::<bool>()) {
+        let mut b = bytes;
+        if magic && b.len() >= 6 {
+            b[..4].copy_from_slice(&format::MAGIC);
+            b[4] = 1;
+            reseal(&mut b);
+        }
+        let _ = Model::parse(&b);
+    }
+
+    /// Mutated valid blobs (resealed, so the op parser and shape checks are reached) never
+    /// panic the parser, and whatever parses also runs without panicking.
+    #[test]
+    fn fuzz_mutated_blobs(seed in any::<u64>(), edits in proptest::collection::vec((any::<u16>(), any::<u8>()), 1..6),
+                          cut in any::<u16>(), truncate in any::<bool>()) {
+        let mut b = small_net(seed % 4, 16, 16);
+        for (pos, v) in edits {
+            let n = b.len() - 8;
+            let i = usize::from(pos) % n;
+            b[i] = v;
+        }
+        if truncate {
+            let n = usize::from(cut) % b.len();
+            b.truncate(n.max(8));
+        }
+        reseal(&mut b);
+        let parsed = Model::parse(&b);
+        if let Ok(m) = parsed {
+            let (w, h) = (usize::from(m.width()), usize::from(m.height()));
+            if w * h <= 4096 && m.arena_bytes() <= 1 << 20 {
+                let px = image(w, h, 1);
+                let img = ImageView::packed(&px, w, h).unwrap();
+                let mut arena = vec![0i8; m.arena_bytes()];
+                let mut out = vec![0u8; m.output_shape().len().unwrap_or(0)];
+                for kernels in [Kernels::Reference, Kernels::Fast] {
+                    m.run_into(&img, &mut arena, &mut out, &Config { kernels }).unwrap();
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn format_errors_are_clear() {
+    let good = small_net(3, 16, 16);
+    assert!(Model::parse(&good).is_ok());
+
+    let mut b = good.clone();
+    b[0] = b'X';
+    assert_eq!(Model::parse(&b).unwrap_err(), Error::BadMagic);
+    assert_eq!(Model::parse(&[]).unwrap_err(), Error::BadMagic);
+
+    let mut b = good.clone();
+    b[4] = 2;
+    assert_eq!(Model::parse(&b).unwrap_err(), Error::UnsupportedVersion(2));
+
+    let mut b = good.clone();
+    let n = b.len();
+    b[n / 2] ^= 1;
+    assert_eq!(Model::parse(&b).unwrap_err(), Error::BadChecksum);
+
+    let mut b = good[..good.len() - 20].to_vec();
+    reseal(&mut b);
+    assert!(matches!(
+        Model::parse(&b).unwrap_err(),
+        Error::Truncated | Error::Malformed(_)
+    ));
+
+    // Unknown op tag.
+    let mut e = Enc::default();
+    e.0.extend_from_slice(&format::MAGIC);
+    e.varint(1).varint(8).varint(8).varint(1).varint(9);
+    let c = format::checksum(&e.0);
+    e.0.extend_from_slice(&c.to_le_bytes());
+    assert_eq!(Model::parse(&e.0).unwrap_err(), Error::UnknownOp(9));
+
+    // Shape mismatch: a pointwise whose weights do not match cin × cout.
+    let mut rng = Rng::new(5);
+    let c1 = conv_spec(&mut rng, tag::CONV3X3, 0, 1, 4, 2, 0);
+    let mut c2 = conv_spec(&mut rng, tag::POINTWISE, 1, 4, 1, 1, 0);
+    c2.weights.pop();
+    let b = encode(
+        8,
+        8,
+        &[
+            OpSpec::Conv(c1.clone()),
+            OpSpec::Conv(c2),
+            OpSpec::Sigmoid(2, sigmoid_table()),
+        ],
+    );
+    assert_eq!(
+        Model::parse(&b).unwrap_err(),
+        Error::ShapeMismatch {
+            op: 1,
+            what: "weight count does not match the shapes"
+        }
+    );
+    // Sigmoid on four channels.
+    let b = encode(
+        8,
+        8,
+        &[
+            OpSpec::Conv(c1.clone()),
+            OpSpec::Sigmoid(1, sigmoid_table()),
+        ],
+    );
+    assert!(matches!(
+        Model::parse(&b).unwrap_err(),
+        Error::ShapeMismatch { op: 1, .. }
+    ));
+    // No head.
+    let b = encode(8, 8, &[OpSpec::Conv(c1.clone())]);
+    assert_eq!(Model::parse(&b).unwrap_err(), Error::NoOutput);
+    // Reading a future tensor.
+    let c3 = conv_spec(&mut rng, tag::POINTWISE, 3, 4, 1, 1, 0);
+    let b = encode(
+        8,
+        8,
+        &[
+            OpSpec::Conv(c1),
+            OpSpec::Conv(c3),
+            OpSpec::Sigmoid(2, sigmoid_table()),
+        ],
+    );
+    assert!(matches!(
+        Model::parse(&b).unwrap_err(),
+        Error::ShapeMismatch { op: 1, .. }
+    ));
+    // The error text names the problem.
+    let msg = std::format!("{}", Error::ArenaTooSmall { need: 10, have: 5 });
+    assert!(msg.contains("10") && msg.contains("arena"));
+}
+
+#[test]
+fn arena_and_input_checks() {
+    let blob = small_net(2, 240, 320);
+    let m = Model::parse(&blob).unwrap();
+    let mut p = crate::preset::qvga::INFO;
+    p.model_arena_bytes = m.arena_bytes();
+    assert!(Model::parse_for(&blob, &p).is_ok());
+    p.model_arena_bytes = m.arena_bytes() - 1;
+    assert_eq!(
+        Model::parse_for(&blob, &p).unwrap_err(),
+        Error::ArenaTooSmall {
+            need: m.arena_bytes(),
+            have: m.arena_bytes() - 1
+        }
+    );
+    // Too large for the preset.
+    let big = small_net(2, 480, 640);
+    assert_eq!(
+        Model::parse_for(&big, &crate::preset::qvga::INFO).unwrap_err(),
+        Error::PresetMismatch
+    );
+    // Run-time checks: image size, arena, output.
+    let px = image(320, 240, 1);
+    let img = ImageView::packed(&px, 320, 240).unwrap();
+    let small = ImageView::packed(&px, 160, 240).unwrap();
+    let mut arena = vec![0i8; m.arena_bytes()];
+    let mut out = vec![0u8; 40 * 30];
+    let cfg = Config::default();
+    assert!(matches!(
+        m.run_into(&small, &mut arena, &mut out, &cfg),
+        Err(Error::InputSize { .. })
+    ));
+    let n = arena.len() - 1;
+    assert!(matches!(
+        m.run_into(&img, &mut arena[..n], &mut out, &cfg),
+        Err(Error::ArenaTooSmall { .. })
+    ));
+    assert!(matches!(
+        m.run_into(&img, &mut arena, &mut out[..10], &cfg),
+        Err(Error::OutputTooSmall { .. })
+    ));
+    assert!(m.run_into(&img, &mut arena, &mut out, &cfg).is_ok());
+}
+
+/// The exact bytes of a tiny model (one pointwise-free net: conv3x3 s2 → sigmoid head). The
+/// host's postcard writer is checked against the same bytes (`host/src/model/blob.rs`).
+#[test]
+fn golden_bytes() {
+    let ch = {
+        let mut v = Vec::new();
+        v.extend_from_slice(&(-300i32).to_le_bytes());
+        v.extend_from_slice(&(1i32 << 30).to_le_bytes());
+        v.push((-7i8) as u8);
+        v
+    };
+    let conv = ConvSpec {
+        kind: tag::CONV3X3,
+        input: 0,
+        stride: 2,
+        cout: 1,
+        in_zp: 0,
+        out: OutQuant {
+            zero_point: -5,
+            lo: -128,
+            hi: 127,
+        },
+        weights: vec![1, 2, 3, 4, 5, 6, 7, 8, 0xff],
+        channels: ch,
+    };
+    let table: Vec<u8> = (0..=255u8).collect();
+    let blob = encode(4, 300, &[OpSpec::Conv(conv), OpSpec::Sigmoid(1, table)]);
+    let mut expect: Vec<u8> = vec![
+        b'I', b'V', b'Q', b'M', // magic
+        0x01, // version 1
+        0x04, // height 4
+        0xac, 0x02, // width 300 (varint)
+        0x02, // two ops
+        0x00, // Conv3x3
+        0x00, 0x02, 0x01, 0x00, // input 0, stride 2, cout 1, in_zp 0
+        0xfb, 0x80, 0x7f, // out: zp −5, lo −128, hi 127
+        0x09, 1, 2, 3, 4, 5, 6, 7, 8, 0xff, // weights
+        0x09, 0xd4, 0xfe, 0xff, 0xff, 0x00, 0x00, 0x00, 0x40,
+        0xf9, // bias −300, m 2^30, shift −7
+        0x04, 0x01, 0x80, 0x02, // Sigmoid, input 1, 256-byte table
+    ];
+    expect.extend(0..=255u8);
+    let c = format::checksum(&expect);
+    expect.extend_from_slice(&c.to_le_bytes());
+    assert_eq!(blob, expect);
+    let m = Model::parse(&blob).unwrap();
+    assert_eq!(m.output_shape(), Shape::new(2, 150, 1));
+    assert_eq!(m.arena_bytes(), 300);
+}
