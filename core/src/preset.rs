@@ -103,6 +103,16 @@ pub const SCALE_FACTOR: f32 = 1.2;
 /// Pyramid levels of every preset (ORB-SLAM2).
 pub const LEVELS: usize = MAX_LEVELS;
 
+/// CNN activation arena of `Qvga`: the reference costmap network's plan at 320×240 is
+/// 134 400 bytes (the stride-8 inverted residual block: skip 16 ch + expanded 48 ch + depthwise
+/// 48 ch at 40×30 cells, see `models/README.md`), rounded up to KiB.
+pub const QVGA_ARENA_BYTES: usize = 132 * 1024;
+/// CNN activation arena of `Vga`: the reference plan at 640×480 is 537 600 bytes.
+pub const VGA_ARENA_BYTES: usize = 528 * 1024;
+/// CNN activation arena of `Kitti`: the reference plan at 1241×376 (156×47 cells) is 821 184
+/// bytes.
+pub const KITTI_ARENA_BYTES: usize = 808 * 1024;
+
 macro_rules! define_preset {
     (
         $(#[$doc:meta])*
@@ -186,19 +196,19 @@ define_preset!(
     /// 320×240 on a Cortex-M7 with 1 MiB of SRAM.
     qvga, "qvga",
     width: 320, height: 240, features: 500, window: 5,
-    map_points: 1500, arena: 96 * 1024, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
+    map_points: 1500, arena: QVGA_ARENA_BYTES, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
 );
 define_preset!(
     /// 640×480 (EuRoC-class cameras) on a Cortex-A board.
     vga, "vga",
     width: 640, height: 480, features: 1200, window: 7,
-    map_points: 5000, arena: 384 * 1024, ram_budget: 0, stack_reserve: 256 * 1024
+    map_points: 5000, arena: VGA_ARENA_BYTES, ram_budget: 0, stack_reserve: 256 * 1024
 );
 define_preset!(
     /// 1241×376 (KITTI) on a Cortex-A board.
     kitti, "kitti",
     width: 1241, height: 376, features: 2000, window: 10,
-    map_points: 10000, arena: 768 * 1024, ram_budget: 0, stack_reserve: 256 * 1024
+    map_points: 10000, arena: KITTI_ARENA_BYTES, ram_budget: 0, stack_reserve: 256 * 1024
 );
 
 /// Every preset, smallest first.

@@ -131,10 +131,21 @@ pub fn write_foundation(w: &mut dyn core::fmt::Write, d: &FoundationDigests) -> 
     writeln!(w, "digest.geometry_f64 = {:#018x}", d.geometry_f64)
 }
 
+/// The reference costmap network at 320×240 (seed 1, untrained), as exported by the host
+/// (`models/reference/qvga-seed1.ivq`; a host test checks it is what the exporter writes).
+pub const REFERENCE_QVGA_MODEL: &[u8] = include_bytes!("../../models/reference/qvga-seed1.ivq");
+
+/// Cells of the `Qvga` costmap grid.
+const QVGA_GRID: usize = crate::preset::qvga::COSTMAP_WIDTH * crate::preset::qvga::COSTMAP_HEIGHT;
+
 /// Resources the reference workloads need, sized by the `Qvga` preset (the firmware's).
 pub struct Workspace {
     /// Pyramid of the input image.
     pub pyramid: crate::preset::qvga::Pyramid,
+    /// CNN activation arena.
+    pub arena: [i8; crate::preset::qvga::MODEL_ARENA_BYTES],
+    /// Costmap grid.
+    pub costmap: [u8; QVGA_GRID],
 }
 
 impl Default for Workspace {
@@ -148,6 +159,8 @@ impl Workspace {
     pub const fn new() -> Self {
         Self {
             pyramid: Pyramid::new(),
+            arena: [0; crate::preset::qvga::MODEL_ARENA_BYTES],
+            costmap: [0; QVGA_GRID],
         }
     }
 }
@@ -161,6 +174,8 @@ pub enum WorkloadError {
     Pyramid(PyramidError),
     /// Writing the report failed.
     Format,
+    /// The costmap model or its inference failed.
+    Costmap(crate::cnn::Error),
 }
 
 impl core::fmt::Display for WorkloadError {
@@ -169,6 +184,7 @@ impl core::fmt::Display for WorkloadError {
             Self::Input(e) => write!(f, "input image: {e}"),
             Self::Pyramid(e) => write!(f, "{e}"),
             Self::Format => write!(f, "could not write the report"),
+            Self::Costmap(e) => write!(f, "costmap: {e}"),
         }
     }
 }
@@ -194,5 +210,54 @@ pub fn report(
     writeln!(out, "input = {}x{}", image.width(), image.height())?;
     let d = foundation(&image, &mut ws.pyramid).map_err(WorkloadError::Pyramid)?;
     write_foundation(out, &d)?;
+    match costmap(&image, ws)? {
+        Some(c) => {
+            writeln!(out, "digest.costmap = {:#018x}", c.digest)?;
+            writeln!(out, "costmap.macs = {}", c.macs)?;
+            writeln!(out, "costmap.arena_bytes = {}", c.arena_bytes)?;
+        }
+        None => writeln!(out, "costmap = skipped (the reference model takes 320x240)")?,
+    }
     Ok(())
+}
+
+/// Result of the costmap workload.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CostmapDigest {
+    /// Digest of the grid (width, height, then the cells row-major).
+    pub digest: u64,
+    /// Multiply-accumulates of the inference.
+    pub macs: u64,
+    /// Arena bytes the plan used (as `u32` for a width-independent report).
+    pub arena_bytes: u32,
+}
+
+/// Runs the reference Qvga costmap network on `image` (when it is 320×240) into the workspace.
+pub fn costmap(
+    image: &ImageView<'_>,
+    ws: &mut Workspace,
+) -> Result<Option<CostmapDigest>, WorkloadError> {
+    let model = crate::cnn::Model::parse_for(REFERENCE_QVGA_MODEL, &crate::preset::qvga::INFO)
+        .map_err(WorkloadError::Costmap)?;
+    if image.width() != usize::from(model.width()) || image.height() != usize::from(model.height())
+    {
+        return Ok(None);
+    }
+    let stats = model
+        .run_into(
+            image,
+            &mut ws.arena,
+            &mut ws.costmap,
+            &crate::cnn::Config::default(),
+        )
+        .map_err(WorkloadError::Costmap)?;
+    let g = model.output_shape();
+    let mut d = Digest::new();
+    d.u32(g.w as u32).u32(g.h as u32);
+    d.bytes(ws.costmap.get(..g.w * g.h).unwrap_or(&[]));
+    Ok(Some(CostmapDigest {
+        digest: d.value(),
+        macs: stats.macs,
+        arena_bytes: stats.arena_bytes as u32,
+    }))
 }

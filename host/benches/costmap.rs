@@ -1,1 +1,118 @@
-fn main() {}
+//! Costmap inference: the core's int8 runtime against tract's f32 inference of the same ONNX,
+//! one thread each, at the Qvga and Vga presets. Run: `cargo bench -p ivslam-host --bench costmap`.
+//!
+//! Criterion measures both; afterwards the same process times both again (interleaved, median of
+//! [`RATIO_RUNS`]) and prints the speed ratio.
+
+use criterion::{black_box, Criterion};
+use ivslam_core::cnn::{Config, Kernels, Model};
+use ivslam_core::image::ImageView;
+use ivslam_host::model::{self, float::FloatModel, graph};
+use std::time::Instant;
+
+/// Runs per side for the printed ratio.
+const RATIO_RUNS: usize = 15;
+/// Weight seed of the reference network.
+const SEED: u64 = 1;
+
+struct Case {
+    name: &'static str,
+    w: usize,
+    h: usize,
+    blob: Vec<u8>,
+    float: FloatModel,
+    pixels: Vec<u8>,
+    macs: u64,
+}
+
+fn case(p: &ivslam_core::preset::PresetInfo) -> Case {
+    let g = graph::reference(p.height, p.width, SEED);
+    let onnx = g.to_onnx_bytes();
+    let calib = model::reference_calibration_images(p.width, p.height);
+    let ranges = model::calibrate(&onnx, &g, &calib, &indicatif::ProgressBar::hidden()).unwrap();
+    let blob = model::quantize::quantize(&g, &ranges).unwrap();
+    let float = FloatModel::load(&onnx, p.height, p.width, None).unwrap();
+    let mut pixels = vec![0u8; p.width * p.height];
+    ivslam_core::workload::test_pattern(&mut pixels, p.width, p.height, 2020);
+    Case {
+        name: p.name,
+        w: p.width,
+        h: p.height,
+        blob,
+        float,
+        pixels,
+        macs: g.macs(),
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+fn main() {
+    let mut c = Criterion::default().configure_from_args();
+    let cases: Vec<Case> = [
+        &ivslam_core::preset::qvga::INFO,
+        &ivslam_core::preset::vga::INFO,
+    ]
+    .into_iter()
+    .map(case)
+    .collect();
+    for k in &cases {
+        let m = Model::parse(&k.blob).unwrap();
+        let img = ImageView::packed(&k.pixels, k.w, k.h).unwrap();
+        let mut arena = vec![0i8; m.arena_bytes()];
+        let mut out = vec![0u8; m.output_shape().len().unwrap()];
+        let input = k.float.input(&k.pixels).unwrap();
+        let mut g = c.benchmark_group(format!("costmap_{}", k.name));
+        g.sample_size(20);
+        for (label, kernels) in [
+            ("int8_core_fast", Kernels::Fast),
+            ("int8_core_reference", Kernels::Reference),
+        ] {
+            let cfg = Config { kernels };
+            g.bench_function(label, |b| {
+                b.iter(|| {
+                    m.run_into(black_box(&img), &mut arena, &mut out, &cfg)
+                        .unwrap()
+                })
+            });
+        }
+        g.bench_function("tract_f32", |b| {
+            b.iter(|| k.float.run_tensor(black_box(&input)).unwrap())
+        });
+        g.finish();
+    }
+    c.final_summary();
+
+    println!("\nratio (median of {RATIO_RUNS} interleaved runs, one thread):");
+    for k in &cases {
+        let m = Model::parse(&k.blob).unwrap();
+        let img = ImageView::packed(&k.pixels, k.w, k.h).unwrap();
+        let mut arena = vec![0i8; m.arena_bytes()];
+        let mut out = vec![0u8; m.output_shape().len().unwrap()];
+        let input = k.float.input(&k.pixels).unwrap();
+        let cfg = Config::default();
+        let (mut ti, mut tf) = (Vec::new(), Vec::new());
+        for _ in 0..RATIO_RUNS {
+            let t = Instant::now();
+            m.run_into(&img, &mut arena, &mut out, &cfg).unwrap();
+            ti.push(t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            k.float.run_tensor(&input).unwrap();
+            tf.push(t.elapsed().as_secs_f64());
+        }
+        let (mi, mf) = (median(ti), median(tf));
+        println!(
+            "  {:5} {}x{} ({:.2} M MACs): int8 core {:.3} ms, tract f32 {:.3} ms, tract/int8 = {:.2}x",
+            k.name,
+            k.w,
+            k.h,
+            k.macs as f64 / 1e6,
+            mi * 1e3,
+            mf * 1e3,
+            mf / mi
+        );
+    }
+}

@@ -6,4 +6,5 @@
 //! library; each subcommand lives in [`cmd`].
 
 pub mod cmd;
+pub mod model;
 pub mod stack;

@@ -17,12 +17,21 @@ struct Cli {
 enum Command {
     /// Print the core's memory per component for a preset (what a board must hold).
     Audit(cmd::audit::Args),
+    /// Quantise an ONNX costmap model to the core's int8 blob (calibrate, check, verify).
+    Export(cmd::export::Args),
+    /// Run the core's int8 costmap inference on one image (CSV grid, overlay PNG).
+    Costmap(cmd::costmap::Args),
+    /// Write the seeded reference costmap network of a preset as ONNX.
+    ReferenceModel(cmd::reference_model::Args),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Audit(a) => cmd::audit::run(a),
+        Command::Export(a) => cmd::export::run(a),
+        Command::Costmap(a) => cmd::costmap::run(a),
+        Command::ReferenceModel(a) => cmd::reference_model::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -82,7 +82,7 @@ pub enum Error {
         /// Cells needed.
         need: usize,
     },
-    /// The model's input is larger than the preset accepts, or its grid is not the preset's.
+    /// The model's input is not the preset's image size, or its grid is not the preset's.
     PresetMismatch,
 }
 
@@ -114,7 +114,9 @@ impl core::fmt::Display for Error {
             Self::OutputTooSmall { need } => {
                 write!(f, "costmap buffer smaller than the {need}-cell grid")
             }
-            Self::PresetMismatch => write!(f, "model input or grid does not match the preset"),
+            Self::PresetMismatch => {
+                write!(f, "model input size or costmap grid is not the preset's")
+            }
         }
     }
 }
@@ -200,19 +202,16 @@ impl<'a> Model<'a> {
         Ok(m)
     }
 
-    /// Opens a blob for a preset: the input must fit the preset, the grid must be the preset's
-    /// costmap grid when the input is the preset's size, and the arena plan must fit
-    /// `MODEL_ARENA_BYTES`.
+    /// Opens a blob for a preset: the input must be the preset's image size, the grid the
+    /// preset's costmap grid, and the planned arena must fit `MODEL_ARENA_BYTES`.
     pub fn parse_for(bytes: &'a [u8], preset: &PresetInfo) -> Result<Self, Error> {
         let m = Self::parse(bytes)?;
         let (w, h) = (usize::from(m.width), usize::from(m.height));
-        if !preset.accepts(w, h) {
-            return Err(Error::PresetMismatch);
-        }
         let g = m.output_shape();
-        if w == preset.width
-            && h == preset.height
-            && (g.w != preset.costmap_width || g.h != preset.costmap_height)
+        if w != preset.width
+            || h != preset.height
+            || g.w != preset.costmap_width
+            || g.h != preset.costmap_height
         {
             return Err(Error::PresetMismatch);
         }
@@ -312,9 +311,15 @@ impl<'a> Model<'a> {
         Ok(())
     }
 
-    /// First-fit placement over lifetimes: tensor `t` (produced by op `t − 1`) lives until its
-    /// last reader; tensors are placed in production order at the lowest offset that overlaps
-    /// no tensor alive at the same time. The head's output and the image are not in the arena.
+    /// Arena plan, greedy by size over lifetimes (the strategy of TFLite Micro's greedy
+    /// planner): tensor `t` (produced by op `t − 1`) lives until its last reader. An `Add`
+    /// whose skip input `a` dies at that add writes in place over `a` (elementwise, so safe);
+    /// such chains share one buffer whose lifetime is the union, which keeps the skip tensor of
+    /// consecutive inverted residual blocks at one offset. Buffers are placed largest first
+    /// (ties: lower tensor id first, a total order) at the lowest offset that overlaps no
+    /// already placed buffer alive at the same time. The image and the head's output are not in
+    /// the arena. Deterministic; `O(n³)` for `n ≤ MAX_TENSORS`.
+    #[allow(clippy::needless_range_loop)] // t, u index several per-tensor tables together
     fn plan(&mut self) {
         let n = self.ops.len();
         let mut last_use = [0usize; MAX_TENSORS];
@@ -323,35 +328,85 @@ impl<'a> Model<'a> {
                 last_use[usize::from(t)] = i;
             }
         }
-        let mut end = 0usize;
-        // Tensors 1..n (tensor n is the head's output, written to the caller's grid).
+        // Buffer of each tensor (its own id, or the in-place chain's root) and each root's
+        // lifetime [born, dies] and size.
+        let mut root = [0usize; MAX_TENSORS];
+        let mut born = [0usize; MAX_TENSORS];
+        let mut dies = [0usize; MAX_TENSORS];
+        let mut size = [0usize; MAX_TENSORS];
         for t in 1..n {
-            let len = self.shapes[t].len().unwrap_or(0);
-            let born = t - 1;
-            let dies = last_use[t].max(born);
-            let mut off = 0usize;
-            // Repeat until no conflict: move past every overlapping live tensor.
-            loop {
-                let mut moved = false;
-                for u in 1..t {
-                    let (ub, ud) = (u - 1, last_use[u].max(u - 1));
-                    let alive_together = ub <= dies && born <= ud;
-                    let ulen = self.shapes[u].len().unwrap_or(0);
-                    let uoff = self.offsets[u];
-                    let uend = uoff.saturating_add(ulen);
-                    if alive_together && off < uend && uoff < off.saturating_add(len) {
-                        off = uend;
-                        moved = true;
-                    }
+            root[t] = match self.in_place_input(t, &last_use) {
+                Some(a) => root[a],
+                None => t,
+            };
+            let r = root[t];
+            if r == t {
+                born[t] = t - 1;
+                size[t] = self.shapes[t].len().unwrap_or(usize::MAX);
+            }
+            dies[r] = dies[r].max(last_use[t].max(t - 1));
+        }
+        // Roots in placement order: size descending, then id ascending (insertion sort).
+        let mut order = [0usize; MAX_TENSORS];
+        let mut m = 0;
+        for t in 1..n {
+            if root[t] != t {
+                continue;
+            }
+            let mut j = m;
+            while j > 0 && (size[order[j - 1]] < size[t]) {
+                order[j] = order[j - 1];
+                j -= 1;
+            }
+            order[j] = t;
+            m += 1;
+        }
+        let mut placed = [false; MAX_TENSORS];
+        let mut end = 0usize;
+        for k in 0..m {
+            let t = order[k];
+            let conflicts = |u: usize| placed[u] && born[u] <= dies[t] && born[t] <= dies[u];
+            // Candidates: 0 and the end of every conflicting buffer; take the lowest that fits.
+            let mut best = usize::MAX;
+            for c in 0..=n {
+                let off = if c == 0 {
+                    0
+                } else if c < n && conflicts(c) {
+                    self.offsets[c].saturating_add(size[c])
+                } else {
+                    continue;
+                };
+                if off >= best {
+                    continue;
                 }
-                if !moved {
-                    break;
+                let fits = (1..n).all(|u| {
+                    !conflicts(u)
+                        || off.saturating_add(size[t]) <= self.offsets[u]
+                        || self.offsets[u].saturating_add(size[u]) <= off
+                });
+                if fits {
+                    best = off;
                 }
             }
-            self.offsets[t] = off;
-            end = end.max(off.saturating_add(len));
+            self.offsets[t] = best;
+            placed[t] = true;
+            end = end.max(best.saturating_add(size[t]));
+        }
+        for t in 1..n {
+            self.offsets[t] = self.offsets[root[t]];
         }
         self.arena_bytes = end;
+    }
+
+    /// The tensor whose storage tensor `t` reuses: the skip input of an `Add` that is its last
+    /// reader (and not also its other input).
+    fn in_place_input(&self, t: usize, last_use: &[usize; MAX_TENSORS]) -> Option<usize> {
+        match self.ops.get(t - 1)? {
+            Op::Add { a, b, .. } if a != b && *a != 0 && last_use[usize::from(*a)] == t - 1 => {
+                Some(usize::from(*a))
+            }
+            _ => None,
+        }
     }
 
     /// Model input width, px.
@@ -462,8 +517,14 @@ impl<'a> Model<'a> {
                 }
                 Op::Add { a, b, quant } => {
                     let (ta, tb) = (usize::from(*a), usize::from(*b));
-                    let (sa, sb, dst) = self.split3(arena, ta, tb, t_out).ok_or_else(|| kerr(i))?;
-                    ops::add(sa, sb, dst, quant).map_err(|_| kerr(i))?;
+                    if self.range(ta) == self.range(t_out) {
+                        let (sb, acc) = self.split(arena, tb, t_out).ok_or_else(|| kerr(i))?;
+                        ops::add_in_place(acc, sb, quant).map_err(|_| kerr(i))?;
+                    } else {
+                        let (sa, sb, dst) =
+                            self.split3(arena, ta, tb, t_out).ok_or_else(|| kerr(i))?;
+                        ops::add(sa, sb, dst, quant).map_err(|_| kerr(i))?;
+                    }
                 }
                 Op::Sigmoid { input, table } => {
                     let t = usize::from(*input);

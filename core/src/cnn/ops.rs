@@ -48,8 +48,8 @@ impl Shape {
     /// The output shape of a padded 3×3 window at `stride` with `c` channels.
     pub const fn strided(&self, stride: usize, c: usize) -> Self {
         Self {
-            h: (self.h + stride - 1) / stride,
-            w: (self.w + stride - 1) / stride,
+            h: self.h.div_ceil(stride),
+            w: self.w.div_ceil(stride),
             c,
         }
     }
@@ -339,6 +339,15 @@ pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &AddQuant) -> Result<(), Kerne
     check(a.len() == b.len() && a.len() == out.len())?;
     for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
         *o = add_one(x, y, q);
+    }
+    Ok(())
+}
+
+/// [`add`] writing over its first input: `a[i] = a[i] + b[i]` (the planner's in-place residual).
+pub fn add_in_place(a: &mut [i8], b: &[i8], q: &AddQuant) -> Result<(), KernelError> {
+    check(a.len() == b.len())?;
+    for (x, &y) in a.iter_mut().zip(b) {
+        *x = add_one(*x, y, q);
     }
     Ok(())
 }

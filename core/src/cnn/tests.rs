@@ -1,6 +1,6 @@
 //! Tests of the runtime: kernels against references, the format's errors, fuzzing, golden bytes.
 
-use super::format::{self, tag};
+use super::format::{self, tag, Op};
 use super::ops::{self, AddQuant, Channels, Layer, OutQuant, Shape};
 use super::quant::Multiplier;
 use super::*;
@@ -108,7 +108,7 @@ pub(crate) fn encode(h: u16, w: u16, ops: &[OpSpec]) -> Vec<u8> {
 }
 
 /// Re-seals a (mutated) blob with a correct checksum so the fuzzer reaches the op parser.
-fn reseal(blob: &mut Vec<u8>) {
+fn reseal(blob: &mut [u8]) {
     if blob.len() >= 8 {
         let n = blob.len() - 8;
         let c = format::checksum(&blob[..n]);
@@ -283,7 +283,11 @@ fn arena_plan_keeps_live_tensors_disjoint() {
         for u in 1..t {
             let (b0, b1) = m.range(u);
             let together = u - 1 <= last[t].max(t - 1) && t - 1 <= last[u].max(u - 1);
-            if together {
+            // The in-place residual: the add's output reuses its skip input, which dies there.
+            let in_place = matches!(m.ops()[t - 1], Op::Add { a, .. } if usize::from(a) == u && last[u] == t - 1);
+            if in_place {
+                assert_eq!((a0, a1), (b0, b1));
+            } else if together {
                 assert!(
                     a1 <= b0 || b1 <= a0,
                     "tensors {u} and {t} overlap while alive"
@@ -357,6 +361,9 @@ fn add_rescales_both_inputs() {
     let b = [0i8, -20, 100, 127];
     let mut o = [0i8; 4];
     ops::add(&a, &b, &mut o, &q).unwrap();
+    let mut in_place = a;
+    ops::add_in_place(&mut in_place, &b, &q).unwrap();
+    assert_eq!(in_place, o);
     // a: (20−10)·0.1 = 1.0, b: 20·0.05 = 1.0 → 2.0 = 20. Then 0, (−110·0.1 + 120·0.05) = −5 → −50.
     assert_eq!(o, [20, 0, -50, 127]);
 }

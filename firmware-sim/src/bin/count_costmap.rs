@@ -1,0 +1,143 @@
+//! Counts one Qvga costmap inference on the Cortex-M7 (QEMU `mps2-an500`).
+//!
+//! Run under QEMU's instruction counting, where the virtual clock advances exactly
+//! 2^shift ns per guest instruction:
+//!
+//! ```sh
+//! cd firmware-sim && cargo build --release
+//! IVSLAM_QEMU_EXTRA="-icount shift=0" ./run.sh target/thumbv7em-none-eabihf/release/count_costmap
+//! ```
+//!
+//! The firmware builds the reference input in memory (the core's test pattern, seed 2020, which
+//! is exactly `tests/data/pattern_qvga.pgm`), then brackets `workload::costmap` with SysTick
+//! reads (core clock, 24-bit, wraps counted by the SysTick exception) and DWT CYCCNT reads. It
+//! first calibrates SysTick against a loop of a known instruction count (`CAL_ITERS` iterations
+//! of a 2-instruction `subs`/`bne` loop, checked in the disassembly), so the printed
+//! instruction count does not rest on an assumed clock frequency. It prints the costmap digest
+//! too, which must equal the x86-64 one (`digest.costmap` of the workload report).
+
+#![no_std]
+#![no_main]
+
+use core::ptr::addr_of_mut;
+use core::sync::atomic::{AtomicU32, Ordering};
+use cortex_m::peripheral::syst::SystClkSource;
+use cortex_m::peripheral::{DWT, SYST};
+use cortex_m_rt::{entry, exception, ExceptionFrame};
+use cortex_m_semihosting::{debug, hprintln};
+use ivslam_core::image::ImageView;
+use ivslam_core::workload::{self, Workspace};
+
+/// Seed of the reference input pattern (`tests/tests/reference_input.rs`).
+const PATTERN_SEED: u64 = 2020;
+const W: usize = 320;
+const H: usize = 240;
+/// Iterations of the calibration loop (2 instructions each).
+const CAL_ITERS: u32 = 4_000_000;
+/// SysTick reload (24 bits).
+const RELOAD: u32 = 0x00ff_ffff;
+
+static mut WORKSPACE: Workspace = Workspace::new();
+static mut IMAGE: [u8; W * H] = [0; W * H];
+static WRAPS: AtomicU32 = AtomicU32::new(0);
+
+#[exception]
+fn SysTick() {
+    WRAPS.fetch_add(1, Ordering::Relaxed);
+}
+
+/// SysTick ticks since `start` (wraps included).
+fn ticks() -> u64 {
+    loop {
+        let w0 = WRAPS.load(Ordering::Relaxed);
+        let cur = SYST::get_current();
+        let w1 = WRAPS.load(Ordering::Relaxed);
+        if w0 == w1 {
+            return u64::from(w0) * u64::from(RELOAD + 1) + u64::from(RELOAD - cur);
+        }
+    }
+}
+
+#[inline(never)]
+fn calibration_loop(n: u32) {
+    // `subs r0, #1; bne` — two instructions per iteration.
+    unsafe {
+        core::arch::asm!(
+            "1:",
+            "subs {0}, #1",
+            "bne 1b",
+            inout(reg) n => _,
+            options(nomem, nostack)
+        );
+    }
+}
+
+#[entry]
+fn main() -> ! {
+    // SAFETY: single-threaded; the only references ever taken to these statics.
+    let (ws, px) = unsafe { (&mut *addr_of_mut!(WORKSPACE), &mut *addr_of_mut!(IMAGE)) };
+    workload::test_pattern(px, W, H, PATTERN_SEED);
+    let Ok(img) = ImageView::packed(px, W, H) else {
+        fail("image view");
+    };
+    let Some(mut p) = cortex_m::Peripherals::take() else {
+        fail("peripherals");
+    };
+    p.DCB.enable_trace();
+    p.DWT.enable_cycle_counter();
+    p.SYST.set_clock_source(SystClkSource::Core);
+    p.SYST.set_reload(RELOAD);
+    p.SYST.clear_current();
+    p.SYST.enable_interrupt();
+    p.SYST.enable_counter();
+
+    let (t0, c0) = (ticks(), DWT::cycle_count());
+    calibration_loop(CAL_ITERS);
+    let (t1, c1) = (ticks(), DWT::cycle_count());
+    let r = workload::costmap(&img, ws);
+    let (t2, c2) = (ticks(), DWT::cycle_count());
+
+    let d = match r {
+        Ok(Some(d)) => d,
+        Ok(None) => fail("costmap skipped"),
+        Err(_) => fail("costmap failed"),
+    };
+    let cal_ticks = t1 - t0;
+    let cm_ticks = t2 - t1;
+    hprintln!("digest.costmap = {:#018x}", d.digest);
+    hprintln!("costmap.macs = {}", d.macs);
+    hprintln!("calibration.instructions = {}", 2 * u64::from(CAL_ITERS));
+    hprintln!("calibration.systick_ticks = {}", cal_ticks);
+    hprintln!("costmap.systick_ticks = {}", cm_ticks);
+    if cal_ticks > 0 {
+        // instructions = ticks × (calibration instructions / calibration ticks)
+        let insns = cm_ticks * 2 * u64::from(CAL_ITERS) / cal_ticks;
+        hprintln!("costmap.instructions_estimate = {}", insns);
+    }
+    hprintln!("dwt.calibration_cycles = {}", c1.wrapping_sub(c0));
+    hprintln!("dwt.costmap_cycles = {}", c2.wrapping_sub(c1));
+    hprintln!("status = ok");
+    debug::exit(debug::EXIT_SUCCESS);
+    #[allow(clippy::empty_loop)]
+    loop {}
+}
+
+fn fail(msg: &str) -> ! {
+    hprintln!("error: {}", msg);
+    hprintln!("status = failed");
+    debug::exit(debug::EXIT_FAILURE);
+    #[allow(clippy::empty_loop)]
+    loop {}
+}
+
+#[exception]
+unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
+    hprintln!("error: HardFault at pc={:#010x}", frame.pc());
+    fail("hardfault")
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    hprintln!("error: panic: {}", info);
+    fail("panic")
+}

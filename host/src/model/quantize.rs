@@ -1,0 +1,242 @@
+//! Post-training quantisation: activation ranges from tract's float inference on calibration
+//! images, per-channel symmetric int8 weights, and the `.ivq` blob.
+//!
+//! Rules (each documented in `models/README.md`):
+//! - activation range `[min(0, lo), max(0, hi)]` over all calibration images (min/max
+//!   calibration), rounded outward to multiples of 2⁻¹⁰, scale `(hi − lo)/255`, zero point `round(−128 − lo/scale)`;
+//! - weights: per output channel `s_w = max|w| / 127`, `q = round(w / s_w)`;
+//! - bias: `round(b / (s_in · s_w))` as `i32`; multiplier `s_in · s_w / s_out` (Q31 + shift);
+//! - ReLU clamps at the zero point, ReLU6 also at `zp + round(6 / s_out)`;
+//! - the head's table: `table[q + 128] = round(255 · σ(s · (q − z)))` for the logit's (s, z).
+
+use super::blob::{
+    channel_record, WireAdd, WireConv, WireModel, WireMult, WireOp, WireOut, WireSigmoid, MAGIC,
+    VERSION,
+};
+use super::graph::{Act, ConvKind, Graph, Node};
+use anyhow::{bail, ensure, Context, Result};
+use ivslam_core::cnn::ops::ADD_LEFT_SHIFT;
+use ivslam_core::cnn::quant::Multiplier;
+
+/// Smallest activation range kept (a constant tensor still gets a usable scale).
+pub const MIN_RANGE: f32 = 1e-3;
+
+/// Observed float range of every tensor (index = tensor id; 0 = the image).
+#[derive(Clone, Debug)]
+pub struct Ranges {
+    /// `(min, max)` per tensor.
+    pub minmax: Vec<(f32, f32)>,
+    /// Images seen.
+    pub images: usize,
+}
+
+impl Ranges {
+    /// Empty ranges for `g`.
+    pub fn new(g: &Graph) -> Self {
+        let mut minmax = vec![(f32::INFINITY, f32::NEG_INFINITY); g.nodes.len() + 1];
+        minmax[0] = (0.0, 1.0);
+        Self { minmax, images: 0 }
+    }
+
+    /// Widens tensor `t`'s range by `values`.
+    pub fn observe(&mut self, t: usize, values: &[f32]) {
+        let r = &mut self.minmax[t];
+        for &v in values {
+            r.0 = r.0.min(v);
+            r.1 = r.1.max(v);
+        }
+    }
+}
+
+/// Scale and zero point of one tensor.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QParams {
+    /// Real value of one step.
+    pub scale: f64,
+    /// Zero point.
+    pub zero_point: i32,
+}
+
+/// Calibration ranges are rounded outward to multiples of this, so that exports do not depend
+/// on the last bits of the float kernels (tract's SIMD paths differ between CPUs).
+pub const RANGE_GRID: f64 = 1.0 / 1024.0;
+
+/// Quantisation of a range.
+pub fn qparams(lo: f32, hi: f32) -> QParams {
+    let lo = (f64::from(lo.min(0.0)) / RANGE_GRID).floor() * RANGE_GRID;
+    let mut hi = (f64::from(hi.max(0.0)) / RANGE_GRID).ceil() * RANGE_GRID;
+    if hi - lo < f64::from(MIN_RANGE) {
+        hi = lo + f64::from(MIN_RANGE);
+    }
+    let scale = (hi - lo) / 255.0;
+    let zero_point = (-128.0 - lo / scale).round().clamp(-128.0, 127.0) as i32;
+    QParams { scale, zero_point }
+}
+
+fn mult(m: f64, what: &str) -> Result<Multiplier> {
+    Multiplier::from_f64(m)
+        .with_context(|| format!("{what}: multiplier {m:e} out of the representable range"))
+}
+
+fn wmult(m: Multiplier) -> WireMult {
+    WireMult {
+        mantissa: m.mantissa,
+        shift: m.shift,
+    }
+}
+
+fn tensor_id(t: usize) -> Result<u8> {
+    u8::try_from(t).context("more than 255 tensors")
+}
+
+/// Quantises `g` with `ranges` into the `.ivq` blob.
+pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Vec<u8>> {
+    let n = g.nodes.len();
+    let mut q = vec![
+        QParams {
+            scale: 1.0 / 255.0,
+            zero_point: 0
+        };
+        n + 1
+    ];
+    // Every tensor but the head's output (the costmap itself, not quantised).
+    for t in 1..n {
+        let (lo, hi) = ranges.minmax[t];
+        ensure!(
+            lo.is_finite() && hi.is_finite(),
+            "tensor '{}' was never observed during calibration",
+            g.names[t]
+        );
+        q[t] = qparams(lo, hi);
+    }
+    let mut ops = Vec::new();
+    for (i, node) in g.nodes.iter().enumerate() {
+        let t = i + 1;
+        let name = &g.names[t];
+        let out_q = q[t];
+        let zp = out_q.zero_point as i8;
+        let out = |act: Act| {
+            let six = (f64::from(out_q.zero_point) + (6.0 / out_q.scale).round()).min(127.0) as i8;
+            match act {
+                Act::None => WireOut {
+                    zero_point: zp,
+                    lo: -128,
+                    hi: 127,
+                },
+                Act::Relu => WireOut {
+                    zero_point: zp,
+                    lo: zp,
+                    hi: 127,
+                },
+                Act::Relu6 => WireOut {
+                    zero_point: zp,
+                    lo: zp,
+                    hi: six.max(zp),
+                },
+            }
+        };
+        match node {
+            Node::Conv(c) => {
+                let in_q = q[c.input];
+                let per = c.weights.len() / c.cout;
+                let (mut weights, mut channels) = (vec![0u8; c.weights.len()], Vec::new());
+                for co in 0..c.cout {
+                    let w = &c.weights[co * per..(co + 1) * per];
+                    let wmax = w.iter().fold(0f32, |m, v| m.max(v.abs()));
+                    let s_w = if wmax > 0.0 {
+                        f64::from(wmax) / 127.0
+                    } else {
+                        1.0
+                    };
+                    let qw = |v: f32| (f64::from(v) / s_w).round().clamp(-127.0, 127.0) as i8 as u8;
+                    match c.kind {
+                        ConvKind::Full3x3 => {
+                            // ONNX [co][ci][ky][kx] → core [co][ky][kx][ci].
+                            for ci in 0..c.cin {
+                                for k in 0..9 {
+                                    weights[(co * 9 + k) * c.cin + ci] = qw(w[ci * 9 + k]);
+                                }
+                            }
+                        }
+                        ConvKind::Depthwise3x3 => {
+                            // ONNX [c][1][ky][kx] → core [ky][kx][c].
+                            for k in 0..9 {
+                                weights[k * c.cout + co] = qw(w[k]);
+                            }
+                        }
+                        ConvKind::Pointwise => {
+                            for ci in 0..c.cin {
+                                weights[co * c.cin + ci] = qw(w[ci]);
+                            }
+                        }
+                    }
+                    let s_acc = in_q.scale * s_w;
+                    let bias = (f64::from(c.bias[co]) / s_acc)
+                        .round()
+                        .clamp(f64::from(i32::MIN), f64::from(i32::MAX))
+                        as i32;
+                    let m = mult(
+                        s_acc / out_q.scale,
+                        &format!("tensor '{name}' channel {co}"),
+                    )?;
+                    channel_record(&mut channels, bias, m);
+                }
+                let wc = WireConv {
+                    input: tensor_id(c.input)?,
+                    stride: c.stride as u8,
+                    cout: u16::try_from(c.cout).context("too many channels")?,
+                    in_zp: in_q.zero_point as i8,
+                    out: out(c.act),
+                    weights,
+                    channels,
+                };
+                ops.push(match c.kind {
+                    ConvKind::Full3x3 => WireOp::Conv3x3(wc),
+                    ConvKind::Depthwise3x3 => WireOp::Depthwise3x3(wc),
+                    ConvKind::Pointwise => WireOp::Pointwise(wc),
+                });
+            }
+            Node::Add { a, b } => {
+                let (qa, qb) = (q[*a], q[*b]);
+                let smax = qa.scale.max(qb.scale);
+                let l = f64::from(1u32 << ADD_LEFT_SHIFT);
+                ops.push(WireOp::Add(WireAdd {
+                    a: tensor_id(*a)?,
+                    b: tensor_id(*b)?,
+                    a_zp: qa.zero_point as i8,
+                    b_zp: qb.zero_point as i8,
+                    a_mult: wmult(mult(qa.scale / (2.0 * smax), name)?),
+                    b_mult: wmult(mult(qb.scale / (2.0 * smax), name)?),
+                    out_mult: wmult(mult(2.0 * smax / (l * out_q.scale), name)?),
+                    out: out(Act::None),
+                }));
+            }
+            Node::Sigmoid { input } => {
+                let lq = q[*input];
+                let table = (0..256)
+                    .map(|i| {
+                        let x = lq.scale * f64::from(i - 128 - lq.zero_point);
+                        (255.0 / (1.0 + (-x).exp())).round() as u8
+                    })
+                    .collect();
+                ops.push(WireOp::Sigmoid(WireSigmoid {
+                    input: tensor_id(*input)?,
+                    table,
+                }));
+            }
+        }
+    }
+    let model = WireModel {
+        magic: MAGIC,
+        version: VERSION,
+        height: u16::try_from(g.height).context("input too tall")?,
+        width: u16::try_from(g.width).context("input too wide")?,
+        ops,
+    };
+    let bytes = model.to_bytes()?;
+    // The core must accept what we wrote.
+    if let Err(e) = ivslam_core::cnn::Model::parse(&bytes) {
+        bail!("internal error: the core rejects the exported blob: {e}");
+    }
+    Ok(bytes)
+}
