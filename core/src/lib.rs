@@ -43,6 +43,7 @@ extern crate std;
 
 pub mod ba;
 pub mod camera;
+pub mod cnn;
 pub mod costmap;
 pub mod digest;
 pub mod geometry;

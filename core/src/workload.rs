@@ -270,6 +270,13 @@ pub fn write_foundation(w: &mut dyn core::fmt::Write, d: &FoundationDigests) -> 
     writeln!(w, "digest.geometry_f64 = {:#018x}", d.geometry_f64)
 }
 
+/// The reference costmap network at 320×240 (seed 1, untrained), as exported by the host
+/// (`models/reference/qvga-seed1.ivq`; a host test checks it is what the exporter writes).
+pub const REFERENCE_QVGA_MODEL: &[u8] = include_bytes!("../../models/reference/qvga-seed1.ivq");
+
+/// Cells of the `Qvga` costmap grid.
+const QVGA_GRID: usize = crate::preset::qvga::COSTMAP_WIDTH * crate::preset::qvga::COSTMAP_HEIGHT;
+
 /// Resources the reference workloads need, sized by the `Qvga` preset (the firmware's).
 pub struct Workspace {
     /// Pyramid of the input image.
@@ -278,6 +285,10 @@ pub struct Workspace {
     pub orb_scratch: crate::preset::qvga::OrbScratch,
     /// ORB features of the input image.
     pub features: crate::preset::qvga::Features,
+    /// CNN activation arena.
+    pub arena: [i8; crate::preset::qvga::MODEL_ARENA_BYTES],
+    /// Costmap grid.
+    pub costmap: [u8; QVGA_GRID],
 }
 
 impl Default for Workspace {
@@ -293,6 +304,8 @@ impl Workspace {
             pyramid: Pyramid::new(),
             orb_scratch: crate::orb::OrbScratch::new(),
             features: crate::orb::Features::new(),
+            arena: [0; crate::preset::qvga::MODEL_ARENA_BYTES],
+            costmap: [0; QVGA_GRID],
         }
     }
 }
@@ -308,6 +321,8 @@ pub enum WorkloadError {
     Orb(crate::orb::OrbError),
     /// Writing the report failed.
     Format,
+    /// The costmap model or its inference failed.
+    Costmap(crate::cnn::Error),
 }
 
 impl core::fmt::Display for WorkloadError {
@@ -317,6 +332,7 @@ impl core::fmt::Display for WorkloadError {
             Self::Pyramid(e) => write!(f, "{e}"),
             Self::Orb(e) => write!(f, "{e}"),
             Self::Format => write!(f, "could not write the report"),
+            Self::Costmap(e) => write!(f, "costmap: {e}"),
         }
     }
 }
@@ -355,7 +371,56 @@ pub fn report(
     let (orb, n) = orb_digest(ws)?;
     writeln!(out, "orb.features = {n}")?;
     writeln!(out, "digest.orb = {orb:#018x}")?;
+    match costmap(&image, ws)? {
+        Some(c) => {
+            writeln!(out, "digest.costmap = {:#018x}", c.digest)?;
+            writeln!(out, "costmap.macs = {}", c.macs)?;
+            writeln!(out, "costmap.arena_bytes = {}", c.arena_bytes)?;
+        }
+        None => writeln!(out, "costmap = skipped (the reference model takes 320x240)")?,
+    }
     Ok(())
+}
+
+/// Result of the costmap workload.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CostmapDigest {
+    /// Digest of the grid (width, height, then the cells row-major).
+    pub digest: u64,
+    /// Multiply-accumulates of the inference.
+    pub macs: u64,
+    /// Arena bytes the plan used (as `u32` for a width-independent report).
+    pub arena_bytes: u32,
+}
+
+/// Runs the reference Qvga costmap network on `image` (when it is 320×240) into the workspace.
+pub fn costmap(
+    image: &ImageView<'_>,
+    ws: &mut Workspace,
+) -> Result<Option<CostmapDigest>, WorkloadError> {
+    let model = crate::cnn::Model::parse_for(REFERENCE_QVGA_MODEL, &crate::preset::qvga::INFO)
+        .map_err(WorkloadError::Costmap)?;
+    if image.width() != usize::from(model.width()) || image.height() != usize::from(model.height())
+    {
+        return Ok(None);
+    }
+    let stats = model
+        .run_into(
+            image,
+            &mut ws.arena,
+            &mut ws.costmap,
+            &crate::cnn::Config::default(),
+        )
+        .map_err(WorkloadError::Costmap)?;
+    let g = model.output_shape();
+    let mut d = Digest::new();
+    d.u32(g.w as u32).u32(g.h as u32);
+    d.bytes(ws.costmap.get(..g.w * g.h).unwrap_or(&[]));
+    Ok(Some(CostmapDigest {
+        digest: d.value(),
+        macs: stats.macs,
+        arena_bytes: stats.arena_bytes as u32,
+    }))
 }
 
 /// Features the ORB workload extracts (the `Qvga` budget).

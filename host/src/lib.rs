@@ -15,5 +15,6 @@ pub mod frontend;
 pub mod replay;
 pub mod dataset;
 pub mod eval;
+pub mod model;
 pub mod stack;
 pub mod synth;

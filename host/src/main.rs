@@ -27,6 +27,12 @@ enum Command {
     Synth(cmd::synth::Args),
     /// Evaluate a trajectory against ground truth (RPE/APE exactly as evo, failures, MDBF).
     Eval(cmd::eval::Args),
+    /// Quantise an ONNX costmap model to the core's int8 blob (calibrate, check, verify).
+    Export(cmd::export::Args),
+    /// Run the core's int8 costmap inference on one image (CSV grid, overlay PNG).
+    Costmap(cmd::costmap::Args),
+    /// Write the seeded reference costmap network of a preset as ONNX.
+    ReferenceModel(cmd::reference_model::Args),
 }
 
 fn main() {
@@ -38,6 +44,9 @@ fn main() {
         Command::Stereo(a) => cmd::stereo::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::Eval(a) => cmd::eval::run(a),
+        Command::Export(a) => cmd::export::run(a),
+        Command::Costmap(a) => cmd::costmap::run(a),
+        Command::ReferenceModel(a) => cmd::reference_model::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -6,3 +6,6 @@ pub mod orb;
 pub mod stereo;
 pub mod eval;
 pub mod synth;
+pub mod costmap;
+pub mod export;
+pub mod reference_model;
