@@ -48,14 +48,9 @@ cargo build -p ivslam-core --release --locked --target thumbv7em-none-eabihf
 cargo build -p ivslam-core --release --locked --target aarch64-unknown-none
 
 step "firmware under QEMU (Cortex-M7, mps2-an500) against its golden output"
-(cd firmware-sim && cargo build --release --locked)
-fw_out=$(firmware-sim/run.sh firmware-sim/target/thumbv7em-none-eabihf/release/ivslam-firmware-sim tests/data/pattern_qvga.pgm)
-echo "$fw_out"
-diff -u tests/golden/firmware_stdout.txt <(echo "$fw_out") || {
-    echo "error: firmware output differs from tests/golden/firmware_stdout.txt" >&2
-    echo "(if intended: IVSLAM_BLESS=1 cargo test -p ivslam-tests --test cross_arch)" >&2
-    exit 1
-}
+# The cross-architecture tests build the firmware (machine paths remapped, so its section sizes
+# do not depend on where this checkout lives), run it in QEMU and compare with tests/golden/.
+cargo test --locked -p ivslam-tests --test cross_arch -- --nocapture
 
 step "cargo test --workspace"
 cargo test --workspace --locked

@@ -138,9 +138,26 @@ pub fn build_firmware() -> PathBuf {
     let dir = repo_root().join("firmware-sim");
     let (ok, _, err) = run(cargo()
         .current_dir(&dir)
-        .args(["build", "--release", "--quiet"]));
+        .args(["build", "--release", "--quiet", "--config"])
+        .arg(firmware_remap_config()));
     assert!(ok, "firmware build failed:\n{err}");
     dir.join("target/thumbv7em-none-eabihf/release/ivslam-firmware-sim")
+}
+
+/// Cargo `--config` that strips machine paths from the firmware (panic locations name source
+/// files): the repository root becomes `/ivslam` and `CARGO_HOME` becomes `/cargo`, so section
+/// sizes do not depend on where the repository or the registry sits.
+pub fn firmware_remap_config() -> String {
+    let root = repo_root().canonicalize().unwrap_or_else(|_| repo_root());
+    let cargo_home = std::env::var_os("CARGO_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cargo")))
+        .unwrap_or_default();
+    format!(
+        "target.thumbv7em-none-eabihf.rustflags=[\"--remap-path-prefix={}=/ivslam\", \"--remap-path-prefix={}=/cargo\"]",
+        root.display(),
+        cargo_home.display()
+    )
 }
 
 /// Runs the firmware ELF in QEMU on `input` (through `firmware-sim/run.sh`):

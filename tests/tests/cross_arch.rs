@@ -23,6 +23,7 @@ fn cortex_m7_matches_x86_and_fits_budget() {
     let (ok, stdout, stderr) = run_firmware(&elf, &reference_image());
     assert!(ok, "firmware failed:\n{stdout}\n{stderr}");
     assert_eq!(report_value(&stdout, "status"), Some("ok"), "{stdout}");
+    println!("Cortex-M7 firmware output:\n{stdout}");
 
     let native = native_report(&reference_image());
     assert_eq!(
