@@ -73,6 +73,26 @@ fn same_seed_gives_the_same_bytes() {
     assert!((gt[2].1.trans - rel.trans).norm() < 1e-9);
     let fr = ds.frame(1).unwrap();
     assert_eq!(fr.left.dimensions(), (320, 240));
+    // The written depth and labels are the rendered ones (16-bit PNG, metres × 256).
+    let f1 = render::render_frame(&seq, 1);
+    assert_eq!(fr.left.as_raw(), &f1.left.image);
+    assert_eq!(fr.right.as_raw(), &f1.right.image);
+    let depth = image::open(a.join("depth/000001.png")).unwrap().to_luma16();
+    let expect: Vec<u16> = f1
+        .left
+        .depth
+        .iter()
+        .map(|&d| synth::depth_to_u16(d))
+        .collect();
+    assert_eq!(depth.as_raw(), &expect);
+    assert!(
+        expect.iter().any(|&d| d > 0) && expect.contains(&0),
+        "ground and sky"
+    );
+    let labels = image::open(a.join("challenge/000001.png"))
+        .unwrap()
+        .to_luma8();
+    assert_eq!(labels.as_raw(), &f1.left.label);
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);
 }
