@@ -8,6 +8,9 @@ use ivslam_host::synth::{self, Resolution, Sequence, SequenceId, Split, Suite};
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 
+#[path = "support/matcher.rs"]
+mod matcher;
+
 fn tmp(name: &str) -> PathBuf {
     let p = std::env::temp_dir().join(format!("ivslam-synth-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&p);
@@ -206,5 +209,96 @@ fn clean_suite_has_no_challenge_pixels_and_rich_texture() {
         }
         let mean = g as f64 / (img.len() - f.left.height as usize) as f64;
         assert!(mean > 4.0, "sequence {index}: mean |dI/dx| = {mean}");
+    }
+}
+
+/// Minimum corner score for the synthetic images (Shi–Tomasi, squared grey-level gradients).
+const SYNTH_CORNER_MIN_SCORE: f64 = 1000.0;
+/// Minimum ZNCC of an accepted match.
+const SYNTH_MIN_ZNCC: f64 = 0.9;
+
+fn gray(v: &render::View) -> image::GrayImage {
+    image::GrayImage::from_raw(v.width, v.height, v.image.clone()).unwrap()
+}
+
+/// The images agree with the ground truth: a corner's stereo match lies at the disparity
+/// f·b/z of its depth on the same row, and its match in the next frame lies where the
+/// ground-truth motion and the depth put it. Also a trackability check: at least half the corners
+/// are found again in the next frame by a rigid patch.
+#[test]
+fn images_agree_with_depth_calibration_and_poses() {
+    for index in [0, 1] {
+        let id = SequenceId::new(Suite::Clean, Split::Train, index).unwrap();
+        let seq = Sequence::generate(id, Resolution::Qvga, Some(40)).unwrap();
+        let k = 30;
+        let (f0, f1) = (
+            render::render_frame(&seq, k),
+            render::render_frame(&seq, k + 1),
+        );
+        let (l0, r0, l1) = (gray(&f0.left), gray(&f0.right), gray(&f1.left));
+        let cam = &seq.camera;
+        let cam1_from_cam0 = f1.world_from_left.inverse() * f0.world_from_left;
+        let (mut sx, mut sy, mut tx, mut ty) = (vec![], vec![], vec![], vec![]);
+        let mut with_depth = 0;
+        for (x, y) in matcher::corners(&l0, SYNTH_CORNER_MIN_SCORE) {
+            let z = f0.left.depth[(y as u32 * f0.left.width + x as u32) as usize] as f64;
+            if z <= 0.0 {
+                continue;
+            }
+            with_depth += 1;
+            let xr = x as f64 - cam.bf() / z;
+            let xi = xr.round() as i32;
+            if let Some((s, mx, my)) =
+                matcher::best_match(&l0, &r0, x, y, xi - 3..=xi + 3, y - 2..=y + 2)
+            {
+                if s >= SYNTH_MIN_ZNCC {
+                    sx.push(mx - xr);
+                    sy.push(my - y as f64);
+                }
+            }
+            let p0 = cam.unproject(&nalgebra::Vector2::new(x as f64, y as f64), z);
+            let Some(uv) = cam.project(&cam1_from_cam0.act(&p0)) else {
+                continue;
+            };
+            let (ui, vi) = (uv.x.round() as i32, uv.y.round() as i32);
+            if let Some((s, mx, my)) =
+                matcher::best_match(&l0, &l1, x, y, ui - 4..=ui + 4, vi - 4..=vi + 4)
+            {
+                if s >= SYNTH_MIN_ZNCC {
+                    tx.push(mx - uv.x);
+                    ty.push(my - uv.y);
+                }
+            }
+        }
+        let med = |v: &[f64]| matcher::median_abs(v);
+        eprintln!(
+            "clean/train/{index}: {with_depth} corners with depth; stereo {} matches, median |dx| {:.3} |dy| {:.3} px; next frame {} tracked, median |dx| {:.3} |dy| {:.3} px",
+            sx.len(),
+            med(&sx),
+            med(&sy),
+            tx.len(),
+            med(&tx),
+            med(&ty)
+        );
+        assert!(with_depth >= 100, "too few corners ({with_depth})");
+        assert!(
+            sx.len() * 10 >= with_depth * 7,
+            "stereo matches {} of {with_depth}",
+            sx.len()
+        );
+        // A rigid 11×11 patch at ZNCC ≥ 0.9 (perspective changes at 0.75 m/frame, occlusion edges).
+        assert!(
+            tx.len() * 2 >= with_depth,
+            "tracked {} of {with_depth}",
+            tx.len()
+        );
+        assert!(
+            med(&sx) < 0.5 && med(&sy) < 0.5,
+            "stereo disagrees with depth / calibration"
+        );
+        assert!(
+            med(&tx) < 0.5 && med(&ty) < 0.5,
+            "motion disagrees with poses / depth"
+        );
     }
 }
