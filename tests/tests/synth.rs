@@ -130,61 +130,67 @@ fn ground_depth(seq: &Sequence, i: usize, u: u32, v: u32) -> Option<f64> {
 
 #[test]
 fn mask_pixels_have_the_depth_of_what_produced_them() {
-    // Challenging/train/2 (car): dynamic 0.93, shadow 0.80, reflection 0.84.
-    let id = SequenceId::new(Suite::Challenging, Split::Train, 2).unwrap();
-    let seq = Sequence::generate(id, Resolution::Qvga, Some(300)).unwrap();
-    assert!(
-        seq.challenges.dynamic > 0.0
-            && seq.challenges.shadow > 0.0
-            && seq.challenges.reflection > 0.0
-    );
+    // Challenging/train/2 (car): dynamic, shadow, reflection; /1 (robot): glare, low texture,
+    // repetitive texture too; /11 (robot): lens flare from the lamps; /18 (car): low texture.
     let mut count = [0usize; 8];
-    for i in (0..300).step_by(15) {
-        let f = render::render_frame(&seq, i);
-        let w = f.left.width;
-        for (k, &l) in f.left.label.iter().enumerate() {
-            let (u, v) = (k as u32 % w, k as u32 / w);
-            let depth = f.left.depth[k] as f64;
-            count[l as usize] += 1;
-            match l {
-                x if x == Label::Dynamic as u8 => {
-                    let (hit, zc, cam, dyns) = probe_left(&seq, i, u, v);
-                    let (t, _) = dynamic_distance(&cam, &dyns, u, v)
-                        .expect("dynamic pixel's ray hits a dynamic object");
-                    assert!(
-                        matches!(hit.map(|h| h.what), Some(HitKind::Dynamic(_))),
-                        "frame {i} ({u},{v})"
-                    );
-                    assert!(
-                        ((t * zc) as f64 - depth).abs() < 1e-4 * depth.max(1.0),
-                        "frame {i} ({u},{v}): {depth} vs {}",
-                        t * zc
-                    );
+    for index in [2, 1, 11, 18] {
+        let id = SequenceId::new(Suite::Challenging, Split::Train, index).unwrap();
+        let seq = Sequence::generate(id, Resolution::Qvga, Some(300)).unwrap();
+        for i in (0..300).step_by(30) {
+            let f = render::render_frame(&seq, i);
+            let w = f.left.width;
+            for (k, &l) in f.left.label.iter().enumerate() {
+                let (u, v) = (k as u32 % w, k as u32 / w);
+                let depth = f.left.depth[k] as f64;
+                count[l as usize] += 1;
+                match l {
+                    x if x == Label::Dynamic as u8 => {
+                        let (hit, zc, cam, dyns) = probe_left(&seq, i, u, v);
+                        let (t, _) = dynamic_distance(&cam, &dyns, u, v)
+                            .expect("dynamic pixel's ray hits a dynamic object");
+                        assert!(
+                            matches!(hit.map(|h| h.what), Some(HitKind::Dynamic(_))),
+                            "frame {i} ({u},{v})"
+                        );
+                        assert!(
+                            ((t * zc) as f64 - depth).abs() < 1e-4 * depth.max(1.0),
+                            "frame {i} ({u},{v}): {depth} vs {}",
+                            t * zc
+                        );
+                    }
+                    x if x == Label::Shadow as u8
+                        || x == Label::Reflection as u8
+                        || x == Label::Glare as u8 =>
+                    {
+                        let g = ground_depth(&seq, i, u, v)
+                            .expect("floor label on a ray that misses the floor");
+                        assert!(
+                            (g - depth).abs() < 1e-3 * g,
+                            "frame {i} ({u},{v}) label {l}: depth {depth} vs floor {g}"
+                        );
+                    }
+                    x if x == Label::LowTexture as u8 || x == Label::Repetitive as u8 => {
+                        let (hit, _, _, _) = probe_left(&seq, i, u, v);
+                        let h = hit.expect("texture label on sky");
+                        assert_eq!(h.label as u8, l);
+                    }
+                    _ => {}
                 }
-                x if x == Label::Shadow as u8
-                    || x == Label::Reflection as u8
-                    || x == Label::Glare as u8 =>
-                {
-                    let g = ground_depth(&seq, i, u, v)
-                        .expect("floor label on a ray that misses the floor");
-                    assert!(
-                        (g - depth).abs() < 1e-3 * g,
-                        "frame {i} ({u},{v}) label {l}: depth {depth} vs floor {g}"
-                    );
-                }
-                x if x == Label::LowTexture as u8 || x == Label::Repetitive as u8 => {
-                    let (hit, _, _, _) = probe_left(&seq, i, u, v);
-                    let h = hit.expect("texture label on sky");
-                    assert_eq!(h.label as u8, l);
-                }
-                _ => {}
             }
         }
     }
-    eprintln!("labelled pixels over 20 frames: {count:?}");
-    for l in [Label::Dynamic, Label::Shadow, Label::Reflection] {
+    eprintln!("labelled pixels over 4 x 10 frames: {count:?}");
+    for l in [
+        Label::Dynamic,
+        Label::Shadow,
+        Label::Reflection,
+        Label::Glare,
+        Label::Flare,
+        Label::LowTexture,
+        Label::Repetitive,
+    ] {
         assert!(
-            count[l as usize] > 500,
+            count[l as usize] > 200,
             "too few {l:?} pixels ({}) to test",
             count[l as usize]
         );

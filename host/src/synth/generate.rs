@@ -70,10 +70,10 @@ fn side_point(p: (f64, f64, f64), lateral: f64, ahead: f64) -> (f64, f64) {
 fn surface(rng: &mut Rng, ch: &Challenges) -> (Material, Label) {
     let s = rng.next_u32();
     let r = rng.next_f64();
-    if r < 0.25 * ch.low_texture as f64 {
+    if r < 0.5 * ch.low_texture as f64 {
         return (Material::LowTexture(s), Label::LowTexture);
     }
-    if r > 1.0 - 0.25 * ch.repetitive as f64 {
+    if r > 1.0 - 0.4 * ch.repetitive as f64 {
         return (Material::Repetitive(s), Label::Repetitive);
     }
     let m = match rng.below(3) {

@@ -363,6 +363,50 @@ fn render_view(ctx: &Ctx, w: u32, h: u32) -> (Vec<f32>, Vec<f32>, Vec<u8>) {
     (color, depth, label)
 }
 
+/// Direction from the camera to the unoccluded light that flares the lens: the sun outdoors; indoors
+/// the ceiling lamp (panel centres every 4 m, see `Material::Ceiling`) within
+/// [`FLARE_LAMP_RANGE_M`] closest to the optical axis.
+fn flare_source(seq: &Sequence, cam: &RayCamera) -> Option<V3> {
+    let Some(hc) = seq.scene.ceiling_m else {
+        // The sun: occluded when any static object lies towards it.
+        return seq
+            .scene
+            .trace(&cam.o, &seq.sun, &[], true)
+            .is_none()
+            .then_some(seq.sun);
+    };
+    let fwd = V3::new(cam.r[0][2], cam.r[1][2], cam.r[2][2]);
+    let (bx, bz) = ((cam.o.x / 4.0).floor() * 4.0, (cam.o.z / 4.0).floor() * 4.0);
+    let n = (FLARE_LAMP_RANGE_M / 4.0).ceil() as i32;
+    let mut best: Option<(f32, V3)> = None;
+    for i in -n..=n {
+        for j in -n..=n {
+            let l = V3::new(bx + 4.0 * i as f32, hc, bz + 4.0 * j as f32) - cam.o;
+            let dist = l.norm();
+            if dist > FLARE_LAMP_RANGE_M {
+                continue;
+            }
+            let d = l / dist;
+            let c = d.dot(&fwd);
+            if best.is_some_and(|(bc, _)| bc >= c) {
+                continue;
+            }
+            // Unoccluded: the first hit towards the lamp is the ceiling at the lamp.
+            let visible = seq
+                .scene
+                .trace(&cam.o, &d, &[], true)
+                .is_none_or(|h| h.what == HitKind::Ceiling && h.t > dist - 0.05);
+            if visible {
+                best = Some((c, d));
+            }
+        }
+    }
+    best.map(|(_, d)| d)
+}
+
+/// Indoor lamps farther than this do not flare the lens, m.
+pub const FLARE_LAMP_RANGE_M: f32 = 10.0;
+
 /// Adds lens flare and sun glare (image space) to `color`; labels the pixels it dominates.
 fn lens_flare(
     seq: &Sequence,
@@ -373,21 +417,19 @@ fn lens_flare(
     color: &mut [f32],
     label: &mut [u8],
 ) -> bool {
-    let sc = cam.to_cam(&(cam.o + seq.sun));
+    let Some(dir) = flare_source(seq, cam) else {
+        return false;
+    };
+    let sc = cam.to_cam(&(cam.o + dir));
     if sc.z < 0.2 {
         return false;
     }
     let us = cam.k[0] * sc.x / sc.z + cam.k[2];
     let vs = cam.k[1] * sc.y / sc.z + cam.k[3];
-    // Sun occluded?
-    let d = seq.sun;
-    if seq.scene.trace(&cam.o, &d, &[], true).is_some() {
-        return false;
-    }
     let (wf, hf) = (w as f32, h as f32);
     let scale = wf.max(hf);
     // Fades when the sun is far outside the image.
-    let out_u = (us.max(0.0) - us.min(wf)).max(0.0).max(-us).max(us - wf);
+    let out_u = (-us).max(us - wf).max(0.0);
     let out_v = (-vs).max(vs - hf).max(0.0);
     let off = (out_u * out_u + out_v * out_v).sqrt() / scale;
     let vis = (1.0 - off / 0.6).clamp(0.0, 1.0) * strength;
