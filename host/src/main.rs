@@ -18,8 +18,23 @@ enum Command {
     /// Print the core's memory per component for a preset (what a board must hold).
     Audit(cmd::audit::Args),
     /// Render a sequence of the synthetic stereo world (KITTI layout, depth, challenge masks).
+    ///
+    /// Writes image_0/, image_1/ (rectified grey stereo), times.txt, calib.txt (P0/P1), poses.txt
+    /// (world_from_cam0, first camera = world), depth/ (16-bit PNG, metres x 256, 0 = sky),
+    /// challenge/ (8-bit labels: 0 none, 1 dynamic, 2 own shadow, 3 reflection, 4 glare, 5 lens
+    /// flare, 6 low texture, 7 repetitive texture), frames.csv (exposure gain, noise, blur per
+    /// frame) and sequence.json. Suites: clean and challenging, 20 train + 6 test sequences each
+    /// (even index: car on a street, odd: robot in a room), 300-1000 frames. Same arguments give
+    /// the same bytes. Frames render in parallel on all cores.
     Synth(cmd::synth::Args),
     /// Evaluate a trajectory against ground truth (RPE/APE exactly as evo, failures, MDBF).
+    ///
+    /// Timestamped trajectories (TUM, EuRoC CSV) are associated as evo does (nearest stamp within
+    /// --max-diff); KITTI files need one pose per frame in both. RPE pairs are those of
+    /// `evo_rpe --delta D --delta_unit m` (path length along the estimate, consecutive pairs);
+    /// APE after SE(3) and Sim(3) Umeyama alignment. With --failures the trajectory is split at
+    /// each failure, every segment is evaluated (and aligned) on its own, RMSEs are weighted by
+    /// segment length, and MDBF = distance travelled / failures.
     Eval(cmd::eval::Args),
 }
 

@@ -5,6 +5,10 @@
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 data="${IVSLAM_DATA:-$root/../shared/data}/evo_trajectories"
+if [ ! -f "$data/evo_reference_output.txt" ]; then
+  echo "error: $data/evo_reference_output.txt not found (set IVSLAM_DATA to the folder holding evo_trajectories/)" >&2
+  exit 1
+fi
 venv="$root/target/evo-venv"
 if [ ! -x "$venv/bin/python" ]; then
   python3 -m venv "$venv"

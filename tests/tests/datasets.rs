@@ -71,6 +71,17 @@ fn euroc_micro_opens_rectified_with_ground_truth() {
         z.dot(&nalgebra::Vector3::new(0.00414, 0.02572, 0.99966)) > 0.9998,
         "{z}"
     );
+    // The same ground truth as EuRoC CSV (t_ns, p, q_wxyz, ...) gives the same poses.
+    let csv = dir.join("groundtruth/V1_01_easy_vicon2gt_full.csv");
+    let seq_csv = dataset::open(&format!("euroc:{}#gt={}", dir.display(), csv.display())).unwrap();
+    let q0 = seq_csv.frame_ground_truth(0).unwrap();
+    assert!(
+        (q0.trans - p0.trans).norm() < 2e-6,
+        "{} vs {}",
+        q0.trans,
+        p0.trans
+    );
+    assert!((q0.rot.matrix() - p0.rot.matrix()).norm() < 1e-5);
     // Without ground truth the sequence still opens.
     let plain = dataset::open(&format!("euroc:{}", dir.display())).unwrap();
     assert!(plain.ground_truth().is_none());
