@@ -76,6 +76,22 @@ fn same_seed_gives_the_same_bytes() {
     assert!((gt[2].1.trans - rel.trans).norm() < 1e-9);
     let fr = ds.frame(1).unwrap();
     assert_eq!(fr.left.dimensions(), (320, 240));
+    // Rendered on demand through the dataset interface: the same images and poses.
+    let live = dataset::open("synth:challenging/train/2/qvga@3").unwrap();
+    assert_eq!(live.frame(1).unwrap().left, fr.left);
+    let (gl, gf) = (
+        live.ground_truth_trajectory().unwrap(),
+        ds.ground_truth_trajectory().unwrap(),
+    );
+    assert_eq!(gl.len(), gf.len());
+    for (a, b) in gl.poses.iter().zip(&gf.poses) {
+        assert!(
+            (a.r - b.r).norm() < 1e-12 && (a.t - b.t).norm() < 1e-12,
+            "poses.txt differs"
+        );
+    }
+    let e = format!("{:#}", dataset::open("synth:clean/train/25").err().unwrap());
+    assert!(e.contains("out of range"), "{e}");
     // The written depth and labels are the rendered ones (16-bit PNG, metres × 256).
     let f1 = render::render_frame(&seq, 1);
     assert_eq!(fr.left.as_raw(), &f1.left.image);

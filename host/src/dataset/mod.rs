@@ -14,11 +14,15 @@
 //!   `mav0/state_groundtruth_estimate0/data.csv` if present; `euroc:DIR#gt=FILE` names a TUM or
 //!   EuRoC-CSV body trajectory instead.
 //!
+//! - `synth:SUITE/SPLIT/INDEX[/RESOLUTION][@FRAMES]`: a synthetic sequence rendered on demand
+//!   ([`synthetic`]), e.g. `synth:clean/train/0/qvga@200`, identical to what `ivslam synth` writes.
+//!
 //! A bare directory is recognised by its layout.
 
 pub mod euroc;
 pub mod kitti;
 pub mod rectify;
+pub mod synthetic;
 pub mod text;
 pub mod trajectory;
 
@@ -95,9 +99,13 @@ pub fn nearest(stamps: &[f64], t: f64, max_diff: f64) -> Option<usize> {
     best.map(|(c, _)| c)
 }
 
-/// Opens a sequence from a spec (`kitti:DIR`, `euroc:DIR`, `euroc:DIR#gt=FILE`, or a bare
-/// directory whose layout is recognised).
+/// Opens a sequence from a spec (`kitti:DIR`, `euroc:DIR`, `euroc:DIR#gt=FILE`,
+/// `synth:SUITE/SPLIT/INDEX[/RESOLUTION][@FRAMES]`, or a bare directory whose layout is
+/// recognised).
 pub fn open(spec: &str) -> Result<Box<dyn StereoSequence>> {
+    if let Some(rest) = spec.strip_prefix("synth:") {
+        return Ok(Box::new(synthetic::SyntheticSequence::open(rest)?));
+    }
     let (kind, rest) = match spec.split_once(':') {
         Some((k, r)) if k == "kitti" || k == "euroc" => (Some(k), r),
         _ => (None, spec),
