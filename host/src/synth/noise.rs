@@ -7,7 +7,7 @@
 //! survives and features stay stable from frame to frame.
 
 /// An octave is kept whole when its period is at least this many footprints.
-pub const AA_FULL_PERIODS: f32 = 4.0;
+pub const AA_FULL_PERIODS: f32 = 3.0;
 /// An octave is gone when its period is at most this many footprints (linear fade between).
 pub const AA_ZERO_PERIODS: f32 = 2.0;
 

@@ -190,7 +190,7 @@ struct Ctx<'a> {
     cam: RayCamera,
     /// Ground point and heading of the vehicle (for the own shadow).
     shadow_frame: (f32, f32, f32, f32),
-    /// Angular size of one sample, rad.
+    /// Angular size of one pixel, rad.
     sample_angle: f32,
     ch: &'a Challenges,
 }
@@ -266,7 +266,7 @@ impl Ctx<'_> {
 
     /// Shades a ray; with `colour = false` only the hit and the label are computed (the centre
     /// ray of a pixel), not the texture nor the reflected ray.
-    fn shade(&self, o: &V3, d: &V3, colour: bool) -> (Shade, Option<Hit>) {
+    fn shade(&self, o: &V3, d: &V3, colour: bool, sample_angle: f32) -> (Shade, Option<Hit>) {
         let Some(h) = self.seq.scene.trace(o, d, self.dyns, false) else {
             return (
                 Shade {
@@ -278,7 +278,7 @@ impl Ctx<'_> {
         };
         // Footprint: distance × sample angle, stretched by the grazing angle.
         let cos_i = h.n.dot(d).abs().max(0.15);
-        let footprint = h.t * self.sample_angle / cos_i;
+        let footprint = h.t * sample_angle / cos_i;
         let mut value = if colour {
             self.surface_value(&h, footprint)
         } else {
@@ -304,8 +304,8 @@ impl Ctx<'_> {
                     if refl_w > 0.0 && colour {
                         let rv = match self.seq.scene.trace(&h.p, &rd, self.dyns, true) {
                             Some(rh) => {
-                                let fp2 = (h.t + rh.t) * self.sample_angle
-                                    / rh.n.dot(&rd).abs().max(0.15);
+                                let fp2 =
+                                    (h.t + rh.t) * sample_angle / rh.n.dot(&rd).abs().max(0.15);
                                 self.surface_value(&rh, fp2)
                             }
                             None => sky(self.seq, &rd),
@@ -333,33 +333,83 @@ impl Ctx<'_> {
     }
 }
 
+/// A small id of what a ray hit (0 sky), to find geometric edges between pixels.
+fn hit_id(hit: &Option<Hit>) -> u32 {
+    match hit.map(|h| h.what) {
+        None => 0,
+        Some(HitKind::Ground) => 1,
+        Some(HitKind::Ceiling) => 2,
+        Some(HitKind::Static(i)) => 3 + i,
+        Some(HitKind::Dynamic(i)) => 0x8000_0000 | i,
+    }
+}
+
+/// Relative depth step between neighbours that counts as a geometric edge.
+pub const EDGE_DEPTH_STEP: f32 = 0.05;
+
 /// Renders one view (no image-space effects yet): linear intensity, depth, labels.
+///
+/// Adaptive supersampling: every pixel gets one centre ray, shaded with a one-pixel texture
+/// footprint (textures are band-limited, so this is alias-free inside a surface); pixels on a
+/// geometric edge (a 4-neighbour hits another object or lies [`EDGE_DEPTH_STEP`] deeper or
+/// nearer) and pixels that mirror the scene (reflections, glare) are re-rendered with the
+/// [`SUBSAMPLES`] at half-pixel footprints and averaged.
 fn render_view(ctx: &Ctx, w: u32, h: u32) -> (Vec<f32>, Vec<f32>, Vec<u8>) {
-    let n = (w * h) as usize;
+    let (wu, hu) = (w as usize, h as usize);
+    let n = wu * hu;
     let mut color = vec![0f32; n];
     let mut depth = vec![0f32; n];
     let mut label = vec![0u8; n];
+    let mut ids = vec![0u32; n];
+    let pixel_angle = ctx.sample_angle;
     color
-        .par_chunks_mut(w as usize)
-        .zip(depth.par_chunks_mut(w as usize))
-        .zip(label.par_chunks_mut(w as usize))
+        .par_chunks_mut(wu)
+        .zip(depth.par_chunks_mut(wu))
+        .zip(label.par_chunks_mut(wu))
+        .zip(ids.par_chunks_mut(wu))
         .enumerate()
-        .for_each(|(v, ((crow, drow), lrow))| {
-            for u in 0..w as usize {
-                let (uf, vf) = (u as f32, v as f32);
-                // Centre ray: depth and label.
-                let (d, zc) = ctx.cam.ray(uf, vf);
-                let (sh, hit) = ctx.shade(&ctx.cam.o, &d, false);
+        .for_each(|(v, (((crow, drow), lrow), irow))| {
+            for u in 0..wu {
+                let (d, zc) = ctx.cam.ray(u as f32, v as f32);
+                let (sh, hit) = ctx.shade(&ctx.cam.o, &d, true, pixel_angle);
                 drow[u] = hit.map_or(SKY_DEPTH, |hh| hh.t * zc);
                 lrow[u] = sh.label as u8;
-                let mut acc = 0.0;
-                for &(du, dv) in &SUBSAMPLES {
-                    let (ds, _) = ctx.cam.ray(uf + du, vf + dv);
-                    acc += ctx.shade(&ctx.cam.o, &ds, true).0.value;
-                }
-                crow[u] = acc / SUBSAMPLES.len() as f32;
+                irow[u] = hit_id(&hit);
+                crow[u] = sh.value;
             }
         });
+    let edge = |k: usize, k2: usize| {
+        ids[k] != ids[k2] || {
+            let (a, b) = (depth[k], depth[k2]);
+            (a - b).abs() > EDGE_DEPTH_STEP * a.min(b)
+        }
+    };
+    let needs: Vec<bool> = (0..n)
+        .into_par_iter()
+        .map(|k| {
+            let (u, v) = (k % wu, k / wu);
+            let l = label[k];
+            l == Label::Reflection as u8
+                || l == Label::Glare as u8
+                || (u > 0 && edge(k, k - 1))
+                || (u + 1 < wu && edge(k, k + 1))
+                || (v > 0 && edge(k, k - wu))
+                || (v + 1 < hu && edge(k, k + wu))
+        })
+        .collect();
+    color.par_chunks_mut(wu).enumerate().for_each(|(v, crow)| {
+        for u in 0..wu {
+            if !needs[v * wu + u] {
+                continue;
+            }
+            let mut acc = 0.0;
+            for &(du, dv) in &SUBSAMPLES {
+                let (ds, _) = ctx.cam.ray(u as f32 + du, v as f32 + dv);
+                acc += ctx.shade(&ctx.cam.o, &ds, true, 0.5 * pixel_angle).0.value;
+            }
+            crow[u] = acc / SUBSAMPLES.len() as f32;
+        }
+    });
     (color, depth, label)
 }
 
@@ -575,7 +625,7 @@ pub fn render_frame(seq: &Sequence, i: usize) -> RenderedFrame {
             dyns: &dyns,
             cam,
             shadow_frame: (gx as f32, gz as f32, yaw.sin() as f32, yaw.cos() as f32),
-            sample_angle: 0.5 / cam.k[0],
+            sample_angle: 1.0 / cam.k[0],
             ch,
         };
         let (w, h) = (seq.width, seq.height);

@@ -591,7 +591,7 @@ pub fn albedo(material: Material, uv: [f32; 2], p: &V3, fp: f32, scene_seed: u32
             let crack = 1.0 - 0.5 * (1.0 - noise::filtered_step(0.03, cracks, fp / 1.5));
             // Lane-like paint stripes along x every 3.5 m (dashed).
             let stripe = filtered_lines(u, 3.5, 0.15, fp) * filtered_lines(v, 6.0, 3.0, fp);
-            c((0.38 + 0.14 * patches + 0.2 * grain) * crack + 0.45 * stripe)
+            c((0.38 + 0.14 * patches + 0.25 * grain) * crack + 0.45 * stripe)
         }
         Material::FloorTiles => {
             let s = scene_seed;
@@ -602,7 +602,7 @@ pub fn albedo(material: Material, uv: [f32; 2], p: &V3, fp: f32, scene_seed: u32
             let grout = filtered_lines(u, 0.6, 0.012, fp).max(filtered_lines(v, 0.6, 0.012, fp));
             let speck = fbm2(u, v, 0.1, 4, 0.7, fp, s ^ 0x55);
             let stains = fbm2(u, v, 2.0, 3, 0.5, fp, s ^ 0x66);
-            c(0.5 + 0.25 * tone_w * (t_tone - 0.5) + 0.16 * speck + 0.12 * stains - 0.3 * grout)
+            c(0.5 + 0.25 * tone_w * (t_tone - 0.5) + 0.22 * speck + 0.12 * stains - 0.3 * grout)
         }
         Material::Ceiling => {
             let s = scene_seed;
@@ -610,7 +610,7 @@ pub fn albedo(material: Material, uv: [f32; 2], p: &V3, fp: f32, scene_seed: u32
                 filtered_lines(u + 0.6, 4.0, 1.2, fp) * filtered_lines(v + 0.3, 4.0, 0.6, fp);
             let grid = filtered_lines(u, 1.2, 0.03, fp).max(filtered_lines(v, 1.2, 0.03, fp));
             let n = fbm2(u, v, 0.6, 5, 0.7, fp, s ^ 0x77);
-            c(0.6 + 0.15 * n - 0.25 * grid) * (1.0 - lamp) + lamp
+            c(0.6 + 0.2 * n - 0.25 * grid) * (1.0 - lamp) + lamp
         }
         Material::Brick(s) => {
             let (bw, bh) = (0.25, 0.085);
@@ -629,7 +629,7 @@ pub fn albedo(material: Material, uv: [f32; 2], p: &V3, fp: f32, scene_seed: u32
         Material::Plaster(s) => {
             let n = fbm2(u, v, 2.0, 9, 0.7, fp, s);
             let stains = fbm2(u, v, 0.5, 3, 0.5, fp, s ^ 0xab).max(0.0);
-            c(0.42 + 0.3 * tone(s, 2) + 0.3 * n - 0.3 * stains)
+            c(0.42 + 0.3 * tone(s, 2) + 0.34 * n - 0.3 * stains)
         }
         Material::Poster(s) => poster(u, v, fp, s),
         Material::Foliage(s) => {
