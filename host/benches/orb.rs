@@ -81,8 +81,8 @@ fn bench(c: &mut Criterion) {
     g.finish();
     let _ = ex.run(&kl, None, &cfg2000);
     let _ = ex_r.run(&kr, None, &cfg2000);
-    let cam = StereoCamera::new(707.0912, 707.0912, 601.8873, 183.1104, 0.537_15)
-        .expect("KITTI camera");
+    let cam =
+        StereoCamera::new(707.0912, 707.0912, 601.8873, 183.1104, 0.537_15).expect("KITTI camera");
     let mut sb = StereoBuffers::boxed();
     let mut g = c.benchmark_group("stereo");
     g.sample_size(30);

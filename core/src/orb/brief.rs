@@ -385,7 +385,8 @@ pub const PATTERN: [[i8; 4]; 256] = [
 /// IEEE-754 target, so the pattern stays deterministic.
 #[inline]
 fn round_half_away(v: f32) -> i32 {
-    (if v >= 0.0 { v + 0.5 } else { v - 0.5 }) as i32
+    let half = if v >= 0.0 { 0.5 } else { -0.5 };
+    (v + half) as i32
 }
 
 /// The pattern rotated by one angle: offsets as `(dx, dy)` pairs, bit order as [`PATTERN`].
@@ -401,14 +402,13 @@ impl RotatedPattern {
         let a = angle_deg * (crate::math::PI_F32 / 180.0);
         let (s, c) = (crate::math::sin(a), crate::math::cos(a));
         let mut offsets = [[0i8; 4]; 256];
+        // Branch-free per point (vectorisable): |x|, |y| ≤ 13, so |rotated| ≤ 18.4 < PATTERN_RADIUS
+        // and the i8 conversion is exact.
         for (o, p) in offsets.iter_mut().zip(PATTERN.iter()) {
             for k in 0..2 {
                 let (x, y) = (f32::from(p[2 * k]), f32::from(p[2 * k + 1]));
-                let rx = round_half_away(x * c - y * s);
-                let ry = round_half_away(x * s + y * c);
-                // |rx|, |ry| ≤ 19 by construction (|x|, |y| ≤ 13).
-                o[2 * k] = rx.clamp(-(PATTERN_RADIUS as i32), PATTERN_RADIUS as i32) as i8;
-                o[2 * k + 1] = ry.clamp(-(PATTERN_RADIUS as i32), PATTERN_RADIUS as i32) as i8;
+                o[2 * k] = round_half_away(x * c - y * s) as i8;
+                o[2 * k + 1] = round_half_away(x * s + y * c) as i8;
             }
         }
         Self { offsets }
