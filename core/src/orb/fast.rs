@@ -133,56 +133,67 @@ fn run4(b0: bool, b1: bool, b2: bool, b3: bool, b4: bool, b5: bool, b6: bool, b7
         | (a70 & a12)
 }
 
-/// 1 where the pixel may be a corner at threshold `t`, else 0: the eight even circle pixels
-/// (every other one) must hold four contiguous ones all brighter than `c + t` or all darker than
-/// `c − t`, since any 9-arc of the 16 contains four contiguous even pixels. Branch-free over the
-/// row so that it vectorises.
+/// 1 where the pixel may be a corner at threshold `t`, else 0. Any 9-arc of the 16 circle pixels
+/// contains four contiguous *even* pixels and four contiguous *odd* ones (every other pixel), so
+/// a corner needs both runs on the same side (all brighter than `c + t` or all darker than
+/// `c − t`). Branch-free over the row so that it vectorises; rejects most non-corners before
+/// the exact test.
 #[inline]
 fn prefilter(img: &ImageView<'_>, y: usize, x0: usize, t: u8, out: &mut [u8]) {
     let n = out.len();
-    let (r_3, r_2, r0, r2, r3) = (
-        img.row(y - 3),
-        img.row(y - 2),
-        img.row(y),
-        img.row(y + 2),
-        img.row(y + 3),
-    );
-    // Even circle pixels in contiguous order: (0,−3) (2,−2) (3,0) (2,2) (0,3) (−2,2) (−3,0) (−2,−2).
-    let c = &r0[x0..x0 + n];
-    let p0 = &r_3[x0..x0 + n];
-    let p1 = &r_2[x0 + 2..x0 + 2 + n];
-    let p2 = &r0[x0 + 3..x0 + 3 + n];
-    let p3 = &r2[x0 + 2..x0 + 2 + n];
-    let p4 = &r3[x0..x0 + n];
-    let p5 = &r2[x0 - 2..x0 - 2 + n];
-    let p6 = &r0[x0 - 3..x0 - 3 + n];
-    let p7 = &r_2[x0 - 2..x0 - 2 + n];
-    let (c, p0, p1, p2, p3) = (&c[..n], &p0[..n], &p1[..n], &p2[..n], &p3[..n]);
-    let (p4, p5, p6, p7) = (&p4[..n], &p5[..n], &p6[..n], &p7[..n]);
+    let rows: [&[u8]; 7] = core::array::from_fn(|k| img.row(y + k - 3));
+    // Circle pixel `i` of CIRCLE as a row slice aligned with x0..x0+n.
+    let at = |i: usize| {
+        let (dx, dy) = CIRCLE[i];
+        let r = rows[(3 + dy) as usize];
+        let s = (x0 as isize + isize::from(dx)) as usize;
+        &r[s..s + n]
+    };
+    let c = &rows[3][x0..x0 + n];
+    let (e0, e1, e2, e3, e4, e5, e6, e7) = (at(0), at(2), at(4), at(6), at(8), at(10), at(12), at(14));
+    let (o0, o1, o2, o3, o4, o5, o6, o7) = (at(1), at(3), at(5), at(7), at(9), at(11), at(13), at(15));
     for i in 0..n {
         let hi = c[i].saturating_add(t);
         let lo = c[i].saturating_sub(t);
-        out[i] = u8::from(
-            run4(
-                p0[i] > hi,
-                p1[i] > hi,
-                p2[i] > hi,
-                p3[i] > hi,
-                p4[i] > hi,
-                p5[i] > hi,
-                p6[i] > hi,
-                p7[i] > hi,
-            ) | run4(
-                p0[i] < lo,
-                p1[i] < lo,
-                p2[i] < lo,
-                p3[i] < lo,
-                p4[i] < lo,
-                p5[i] < lo,
-                p6[i] < lo,
-                p7[i] < lo,
-            ),
+        let bright = run4(
+            e0[i] > hi,
+            e1[i] > hi,
+            e2[i] > hi,
+            e3[i] > hi,
+            e4[i] > hi,
+            e5[i] > hi,
+            e6[i] > hi,
+            e7[i] > hi,
+        ) & run4(
+            o0[i] > hi,
+            o1[i] > hi,
+            o2[i] > hi,
+            o3[i] > hi,
+            o4[i] > hi,
+            o5[i] > hi,
+            o6[i] > hi,
+            o7[i] > hi,
         );
+        let dark = run4(
+            e0[i] < lo,
+            e1[i] < lo,
+            e2[i] < lo,
+            e3[i] < lo,
+            e4[i] < lo,
+            e5[i] < lo,
+            e6[i] < lo,
+            e7[i] < lo,
+        ) & run4(
+            o0[i] < lo,
+            o1[i] < lo,
+            o2[i] < lo,
+            o3[i] < lo,
+            o4[i] < lo,
+            o5[i] < lo,
+            o6[i] < lo,
+            o7[i] < lo,
+        );
+        out[i] = u8::from(bright | dark);
     }
 }
 
