@@ -133,6 +133,21 @@ fn run4(b0: bool, b1: bool, b2: bool, b3: bool, b4: bool, b5: bool, b6: bool, b7
         | (a70 & a12)
 }
 
+/// Total contrast of the circle around (`x`, `y`): `Σ |p − c|` over the 16 pixels (≤ 4080).
+/// Used to order corners of equal FAST score. Same precondition as [`score_row`].
+pub fn circle_contrast(img: &ImageView<'_>, x: usize, y: usize) -> u32 {
+    let c = i32::from(img.get(x, y));
+    let mut s = 0u32;
+    for &(dx, dy) in CIRCLE.iter() {
+        let p = img.get(
+            (x as isize + isize::from(dx)) as usize,
+            (y as isize + isize::from(dy)) as usize,
+        );
+        s += (i32::from(p) - c).unsigned_abs();
+    }
+    s
+}
+
 /// 1 where the pixel may be a corner at threshold `t`, else 0. Any 9-arc of the 16 circle pixels
 /// contains four contiguous *even* pixels and four contiguous *odd* ones (every other pixel), so
 /// a corner needs both runs on the same side (all brighter than `c + t` or all darker than
@@ -150,8 +165,10 @@ fn prefilter(img: &ImageView<'_>, y: usize, x0: usize, t: u8, out: &mut [u8]) {
         &r[s..s + n]
     };
     let c = &rows[3][x0..x0 + n];
-    let (e0, e1, e2, e3, e4, e5, e6, e7) = (at(0), at(2), at(4), at(6), at(8), at(10), at(12), at(14));
-    let (o0, o1, o2, o3, o4, o5, o6, o7) = (at(1), at(3), at(5), at(7), at(9), at(11), at(13), at(15));
+    let (e0, e1, e2, e3, e4, e5, e6, e7) =
+        (at(0), at(2), at(4), at(6), at(8), at(10), at(12), at(14));
+    let (o0, o1, o2, o3, o4, o5, o6, o7) =
+        (at(1), at(3), at(5), at(7), at(9), at(11), at(13), at(15));
     for i in 0..n {
         let hi = c[i].saturating_add(t);
         let lo = c[i].saturating_sub(t);

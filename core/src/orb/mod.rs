@@ -11,6 +11,9 @@
 //! is multiplied by `q` of the cost sampled at the corner before ranking. Without a costmap every
 //! cell weighs 1 (plain grid extraction).
 //!
+//! **Response**: the FAST score (an integer) plus the circle contrast `Σ|p − c|`/4096 (< 1), so
+//! equal scores are ordered by contrast rather than by position.
+//!
 //! **Selection within a level**: each cell's corners are ranked by (response ↓, y, x); the first
 //! `n_cell` are *selected*, the next [`RESERVE_PER_SELECTED`]`·n_cell` are kept in reserve. The
 //! level keeps its budget's worth by (selected first, response ↓, y, x): the weakest selected
@@ -74,7 +77,7 @@ pub struct Keypoint {
     pub level: u8,
     /// Orientation, degrees in `[0, 360)`.
     pub angle_deg: f32,
-    /// FAST score × costmap quality (1 without a costmap).
+    /// FAST score (+ circle contrast / 4096 as tie-break) × costmap quality (1 without one).
     pub response: f32,
 }
 
@@ -667,10 +670,13 @@ fn detect_cell<const P: usize, const W: usize, const C: usize>(
                     && v > dn[xx + 1]
                     && n < CELL_CANDIDATES
                 {
+                    let (x, y) = (sx0 + xx, sy0 + yy);
+                    // FAST score, ties ordered by circle contrast (< 1 in the fraction).
+                    let contrast = fast::circle_contrast(img, x, y);
                     scratch.cell[n] = Candidate {
-                        x: (sx0 + xx) as u16,
-                        y: (sy0 + yy) as u16,
-                        response: f32::from(v),
+                        x: x as u16,
+                        y: y as u16,
+                        response: f32::from(v) + contrast as f32 * (1.0 / 4096.0),
                         selected: false,
                     };
                     n += 1;
