@@ -389,11 +389,25 @@ fn round_half_away(v: f32) -> i32 {
     (v + half) as i32
 }
 
-/// The pattern rotated by one angle: offsets as `(dx, dy)` pairs, bit order as [`PATTERN`].
+/// Pattern coordinates as flat arrays: point `2i` is `a` of bit `i`, point `2i + 1` is `b`.
+const fn pattern_coords(dim: usize) -> [f32; 512] {
+    let mut o = [0f32; 512];
+    let mut i = 0;
+    while i < 256 {
+        o[2 * i] = PATTERN[i][dim] as f32;
+        o[2 * i + 1] = PATTERN[i][2 + dim] as f32;
+        i += 1;
+    }
+    o
+}
+const PATTERN_XS: [f32; 512] = pattern_coords(0);
+const PATTERN_YS: [f32; 512] = pattern_coords(1);
+
+/// The pattern rotated by one angle: per point (as [`PATTERN_XS`] orders them) its offset.
 #[derive(Clone, Copy)]
 pub struct RotatedPattern {
-    /// `[dx_a, dy_a, dx_b, dy_b]` per bit.
-    pub offsets: [[i8; 4]; 256],
+    dx: [i8; 512],
+    dy: [i8; 512],
 }
 
 impl RotatedPattern {
@@ -401,17 +415,26 @@ impl RotatedPattern {
     pub fn new(angle_deg: f32) -> Self {
         let a = angle_deg * (crate::math::PI_F32 / 180.0);
         let (s, c) = (crate::math::sin(a), crate::math::cos(a));
-        let mut offsets = [[0i8; 4]; 256];
-        // Branch-free per point (vectorisable): |x|, |y| ≤ 13, so |rotated| ≤ 18.4 < PATTERN_RADIUS
-        // and the i8 conversion is exact.
-        for (o, p) in offsets.iter_mut().zip(PATTERN.iter()) {
-            for k in 0..2 {
-                let (x, y) = (f32::from(p[2 * k]), f32::from(p[2 * k + 1]));
-                o[2 * k] = round_half_away(x * c - y * s) as i8;
-                o[2 * k + 1] = round_half_away(x * s + y * c) as i8;
-            }
+        let (mut dx, mut dy) = ([0i8; 512], [0i8; 512]);
+        // Branch-free over flat arrays (vectorisable): |x|, |y| ≤ 13, so |rotated| ≤ 18.4 <
+        // PATTERN_RADIUS and the i8 conversion is exact.
+        for i in 0..512 {
+            let (x, y) = (PATTERN_XS[i], PATTERN_YS[i]);
+            dx[i] = round_half_away(x * c - y * s) as i8;
+            dy[i] = round_half_away(x * s + y * c) as i8;
         }
-        Self { offsets }
+        Self { dx, dy }
+    }
+
+    /// `[dx_a, dy_a, dx_b, dy_b]` of bit `i` (`i < 256`).
+    pub fn pair(&self, i: usize) -> [i8; 4] {
+        let i = i.min(255);
+        [
+            self.dx[2 * i],
+            self.dy[2 * i],
+            self.dx[2 * i + 1],
+            self.dy[2 * i + 1],
+        ]
     }
 }
 
@@ -425,25 +448,24 @@ pub fn describe(
     y: usize,
     rot: &RotatedPattern,
 ) -> Descriptor {
-    let mut d = [0u8; 32];
-    let centre = (y * width + x) as isize;
     let w = width as isize;
-    let px = |dx: i8, dy: i8| -> u8 {
+    let centre = (y * width + x) as isize;
+    let mut v = [0u8; 512];
+    for ((o, &dx), &dy) in v.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
         let i = centre + isize::from(dy) * w + isize::from(dx);
-        if i < 0 {
+        *o = if i < 0 {
             0
         } else {
             blurred.get(i as usize).copied().unwrap_or(0)
+        };
+    }
+    let mut d = [0u8; 32];
+    for (byte, chunk) in d.iter_mut().zip(v.chunks_exact(16)) {
+        let mut b = 0u8;
+        for bit in 0..8 {
+            b |= u8::from(chunk[2 * bit] < chunk[2 * bit + 1]) << bit;
         }
-    };
-    for (byte, chunk) in d.iter_mut().zip(rot.offsets.chunks_exact(8)) {
-        let mut v = 0u8;
-        for (bit, o) in chunk.iter().enumerate() {
-            if px(o[0], o[1]) < px(o[2], o[3]) {
-                v |= 1 << bit;
-            }
-        }
-        *byte = v;
+        *byte = b;
     }
     d
 }
@@ -470,10 +492,11 @@ mod tests {
     #[test]
     fn rotation_by_zero_is_identity_and_by_90_swaps() {
         let r0 = RotatedPattern::new(0.0);
-        assert_eq!(r0.offsets, PATTERN);
         let r90 = RotatedPattern::new(90.0);
-        for (o, p) in r90.offsets.iter().zip(PATTERN.iter()) {
-            assert_eq!([o[0], o[1]], [-p[1], p[0]]);
+        for (i, p) in PATTERN.iter().enumerate() {
+            assert_eq!(r0.pair(i), *p);
+            let o = r90.pair(i);
+            assert_eq!([o[0], o[1], o[2], o[3]], [-p[1], p[0], -p[3], p[2]]);
         }
     }
 
