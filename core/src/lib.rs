@@ -22,8 +22,17 @@
 //! 7. [`workload`]: reference computations reduced to digests, run identically by the firmware,
 //!    the AArch64 probe and the x86 tests.
 //!
-//! Stages of the frame pipeline (ORB extraction, stereo matching, costmap inference, tracking,
-//! bundle adjustment) are added on top of these, each as its own module.
+//! ## The frame pipeline
+//!
+//! 8. [`orb`]: ORB extraction (FAST-9 on a grid, per-level and per-cell budgets, optional costmap
+//!    guidance, intensity-centroid orientation, steered BRIEF) into a fixed-capacity
+//!    [`orb::Features`], with caller-owned [`orb::OrbScratch`].
+//! 9. [`stereo`]: ORB-SLAM2's stereo matching on rectified pairs: `u_r` and depth per left
+//!    keypoint. [`matcher`]: Hamming distance, best/second-best with the ratio test and the
+//!    rotation-consistency histogram, shared with tracking.
+//!
+//! Later stages (costmap inference, tracking, bundle adjustment) are added on top, each as its
+//! own module.
 
 #![no_std]
 #![forbid(unsafe_code)]

@@ -403,7 +403,8 @@ const fn pattern_coords(dim: usize) -> [f32; 512] {
 const PATTERN_XS: [f32; 512] = pattern_coords(0);
 const PATTERN_YS: [f32; 512] = pattern_coords(1);
 
-/// The pattern rotated by one angle: per point (as [`PATTERN_XS`] orders them) its offset.
+/// The pattern rotated by one angle: the offset of every point (bit `i` compares points `2i`
+/// and `2i + 1`).
 #[derive(Clone, Copy)]
 pub struct RotatedPattern {
     dx: [i8; 512],
