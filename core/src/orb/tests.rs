@@ -199,3 +199,53 @@ fn descriptors_survive_a_small_shift() {
     }
     assert!(total > 50 && found * 10 >= total * 7, "{found}/{total}");
 }
+
+#[test]
+fn steering_makes_descriptors_rotation_invariant() {
+    // A square texture and its exact 90° rotation (x' = n−1−y, y' = x): level-0 twins must
+    // have angles 90° apart and close descriptors.
+    let n = 200usize;
+    let a = pattern(n, n, 11);
+    let mut b = vec![0u8; n * n];
+    for y in 0..n {
+        for x in 0..n {
+            b[x * n + (n - 1 - y)] = a[y * n + x];
+        }
+    }
+    let (_, fa) = extract(&a, n, n, 400, None);
+    let (_, fb) = extract(&b, n, n, 400, None);
+    let (mut total, mut close, mut angle_ok) = (0, 0, 0);
+    for (ka, da) in fa
+        .keypoints()
+        .iter()
+        .zip(fa.descriptors())
+        .filter(|(k, _)| k.level == 0)
+    {
+        let (ex, ey) = ((n - 1) as f32 - ka.y, ka.x);
+        let Some((kb, db)) = fb
+            .keypoints()
+            .iter()
+            .zip(fb.descriptors())
+            .find(|(k, _)| k.level == 0 && (k.x - ex).abs() < 0.5 && (k.y - ey).abs() < 0.5)
+        else {
+            continue;
+        };
+        total += 1;
+        let mut d = kb.angle_deg - ka.angle_deg - 90.0;
+        while d < -180.0 {
+            d += 360.0;
+        }
+        while d > 180.0 {
+            d -= 360.0;
+        }
+        if d.abs() < 1.0 {
+            angle_ok += 1;
+        }
+        if crate::matcher::hamming(da, db) < 40 {
+            close += 1;
+        }
+    }
+    assert!(total >= 30, "{total} twins");
+    assert!(angle_ok * 10 >= total * 9, "angles {angle_ok}/{total}");
+    assert!(close * 10 >= total * 8, "descriptors {close}/{total}");
+}
