@@ -6,9 +6,10 @@
 //! min |p − c| over the arc, minus 1`. Non-maximum suppression keeps a corner whose score is
 //! strictly greater than the scores of its 8 neighbours (non-corners score 0).
 //!
-//! The segment test first rejects on the four compass pixels (any 9-arc contains two adjacent
-//! ones), then checks the 9-run on 16-bit brightness masks; the score is computed for corners
-//! only. Everything is integer arithmetic.
+//! The segment test first rejects, branch-free over a whole row, pixels without a run of four
+//! on both the even and the odd circle pixels (any 9-arc contains both), then checks the 9-run
+//! exactly on 16-bit brightness masks; the score is computed for corners only. Everything is
+//! integer arithmetic.
 
 use crate::image::ImageView;
 
@@ -75,7 +76,7 @@ fn score_from_diffs(d: &[i16; 16]) -> u8 {
 /// Scores of row `y` of `img` for `x` in `x0..x1` into `out[..x1 − x0]`: the FAST score where the
 /// pixel is a corner at threshold `t` (score ≥ `t`), else 0.
 ///
-/// Two passes: a branch-free compass test over the whole row (vectorisable), then the full
+/// Two passes: a branch-free prefilter over the whole row (vectorisable), then the full
 /// segment test and score where it passed.
 ///
 /// Precondition (the caller's): `FAST_RADIUS ≤ y < height − FAST_RADIUS`,
