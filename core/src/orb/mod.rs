@@ -19,6 +19,9 @@
 //! level keeps its budget's worth by (selected first, response ↓, y, x): the weakest selected
 //! corners go when the cells' minimum of one overshoots the budget, reserve corners fill in
 //! when cells run dry. A level that still falls short passes the remainder to the next level.
+//! Without a costmap, the retries of empty cells at the lower threshold run only when the cells
+//! that found corners select fewer than the budget (otherwise every retry corner, scoring below
+//! the first threshold, would be cut): the same features, less work.
 //!
 //! **Invariants**: keypoints lie at least [`EDGE_THRESHOLD`] px inside their level, so the
 //! orientation disc and the rotated pattern never leave the image; coordinates are reported at
@@ -63,6 +66,9 @@ const SCORE_BUF: usize = (MAX_CELL_SPAN + 2) * (MAX_CELL_SPAN + 2);
 const CELL_CANDIDATES: usize = MAX_CELL_SPAN.div_ceil(2) * MAX_CELL_SPAN.div_ceil(2);
 /// Reserve corners a cell keeps per selected one (to refill a level whose cells ran dry).
 pub const RESERVE_PER_SELECTED: usize = 3;
+/// Words of the bitset of cells whose low-threshold retry is deferred (64 cells a word); levels
+/// with more cells retry at once.
+const DEFER_WORDS: usize = 128;
 /// Smallest level-0 side the extractor accepts, px: one pixel inside the edge border.
 pub const MIN_IMAGE_SIDE: usize = 2 * EDGE_THRESHOLD + 1;
 
@@ -221,8 +227,10 @@ pub struct LevelStats {
     pub budget: u32,
     /// Grid cells.
     pub cells: u32,
-    /// Cells that needed the lower FAST threshold.
+    /// Cells retried at the lower FAST threshold.
     pub fallback_cells: u32,
+    /// Empty cells whose retry was skipped because the level's budget was already selected.
+    pub fallback_skipped: u32,
     /// Corners that survived non-maximum suppression.
     pub corners: u32,
     /// Features kept.
@@ -326,6 +334,7 @@ pub struct OrbScratch<const PIXELS: usize, const WIDTH: usize, const CANDS: usiz
     scores: [u8; SCORE_BUF],
     cell: [Candidate; CELL_CANDIDATES],
     pool: [Candidate; CANDS],
+    deferred: [u64; DEFER_WORDS],
 }
 
 impl<const PIXELS: usize, const WIDTH: usize, const CANDS: usize> Default
@@ -351,6 +360,7 @@ impl<const PIXELS: usize, const WIDTH: usize, const CANDS: usize> OrbScratch<PIX
             scores: [0; SCORE_BUF],
             cell: [C; CELL_CANDIDATES],
             pool: [C; CANDS],
+            deferred: [0; DEFER_WORDS],
         }
     }
 }
@@ -562,46 +572,76 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
             wsum += weight(i, j);
         }
     }
+    let n_cell_of = |i: usize, j: usize| -> usize {
+        if wsum > 0.0 {
+            let share = budget as f32 * weight(i, j) / wsum;
+            (crate::math::ceil(share) as usize).max(1)
+        } else {
+            1
+        }
+    };
+    // Without a costmap, the low-threshold retry of empty cells is deferred: when the cells
+    // that found corners at the first threshold already select `budget` of them, every retry
+    // corner (score < fast_threshold) would rank below all of those and be cut, so the retries
+    // are skipped. The kept set is the same either way (the final order is total).
+    let defer = costmap.is_none() && cfg.fast_min_threshold > 0 && ncells <= 64 * DEFER_WORDS;
+    scratch.deferred = [0; DEFER_WORDS];
     let mut pooled = 0usize;
+    let mut selected = 0usize;
     for j in 0..grid.rows {
         for i in 0..grid.cols {
             let (x0, y0, x1, y1) = grid.cell(i, j);
             if x1 <= x0 || y1 <= y0 {
                 continue;
             }
-            let n_cell = if wsum > 0.0 {
-                let share = budget as f32 * weight(i, j) / wsum;
-                (crate::math::ceil(share) as usize).max(1)
-            } else {
-                1
-            };
-            let found = detect_cell(img, (x0, y0, x1, y1), cfg, scratch, ls);
-            if found == 0 {
-                continue;
-            }
-            ls.corners += found as u32;
-            // Costmap weighting of responses, then rank within the cell.
-            if let Some(cm) = costmap {
-                for c in scratch.cell[..found].iter_mut() {
-                    let q = quality(cm.sample(f32::from(c.x) * scale, f32::from(c.y) * scale));
-                    c.response *= q;
+            let mut found = detect_cell(img, (x0, y0, x1, y1), cfg.fast_threshold, scratch);
+            if found == 0 && cfg.fast_min_threshold > 0 {
+                if defer {
+                    let k = j * grid.cols + i;
+                    scratch.deferred[k / 64] |= 1 << (k % 64);
+                    continue;
                 }
+                ls.fallback_cells += 1;
+                found = detect_cell(img, (x0, y0, x1, y1), cfg.fast_min_threshold, scratch);
             }
-            let cell = &mut scratch.cell[..found];
-            cell.sort_unstable_by(by_strength);
-            let keep = found.min(n_cell.saturating_mul(1 + RESERVE_PER_SELECTED));
-            for (k, c) in cell[..keep].iter().enumerate() {
-                if pooled < C {
-                    scratch.pool[pooled] = Candidate {
-                        selected: k < n_cell,
-                        ..*c
-                    };
-                    pooled += 1;
-                } else {
-                    *dropped += 1;
+            let n_cell = n_cell_of(i, j);
+            selected += pool_cell(
+                found,
+                n_cell,
+                scale,
+                costmap,
+                scratch,
+                ls,
+                &mut pooled,
+                dropped,
+            );
+        }
+    }
+    if defer && selected < budget {
+        for j in 0..grid.rows {
+            for i in 0..grid.cols {
+                let k = j * grid.cols + i;
+                if scratch.deferred[k / 64] & (1 << (k % 64)) == 0 {
+                    continue;
                 }
+                ls.fallback_cells += 1;
+                let rect = grid.cell(i, j);
+                let found = detect_cell(img, rect, cfg.fast_min_threshold, scratch);
+                let n_cell = n_cell_of(i, j);
+                pool_cell(
+                    found,
+                    n_cell,
+                    scale,
+                    costmap,
+                    scratch,
+                    ls,
+                    &mut pooled,
+                    dropped,
+                );
             }
         }
+    } else if defer {
+        ls.fallback_skipped = scratch.deferred.iter().map(|w| w.count_ones()).sum();
     }
     let pool = &mut scratch.pool[..pooled];
     pool.sort_unstable_by(by_strength);
@@ -614,80 +654,108 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
     n
 }
 
-/// FAST with suppression in one cell; the corners land in `scratch.cell[..n]` (responses = raw
-/// scores) and `n` is returned. Retries at the lower threshold when the first finds nothing.
+/// Ranks the `found` corners in `scratch.cell` (× costmap quality) and moves the best
+/// `n_cell` (selected) and up to `RESERVE_PER_SELECTED · n_cell` more (reserve) into the pool.
+/// Returns how many were selected.
+#[allow(clippy::too_many_arguments)]
+fn pool_cell<const P: usize, const W: usize, const C: usize>(
+    found: usize,
+    n_cell: usize,
+    scale: f32,
+    costmap: Option<&CostmapView<'_>>,
+    scratch: &mut OrbScratch<P, W, C>,
+    ls: &mut LevelStats,
+    pooled: &mut usize,
+    dropped: &mut u32,
+) -> usize {
+    if found == 0 {
+        return 0;
+    }
+    ls.corners += found as u32;
+    if let Some(cm) = costmap {
+        for c in scratch.cell[..found].iter_mut() {
+            let q = quality(cm.sample(f32::from(c.x) * scale, f32::from(c.y) * scale));
+            c.response *= q;
+        }
+    }
+    let cell = &mut scratch.cell[..found];
+    cell.sort_unstable_by(by_strength);
+    let keep = found.min(n_cell.saturating_mul(1 + RESERVE_PER_SELECTED));
+    for (k, c) in cell[..keep].iter().enumerate() {
+        if *pooled < C {
+            scratch.pool[*pooled] = Candidate {
+                selected: k < n_cell,
+                ..*c
+            };
+            *pooled += 1;
+        } else {
+            *dropped += 1;
+        }
+    }
+    keep.min(n_cell)
+}
+
+/// FAST at threshold `t` with suppression in one cell; the corners land in `scratch.cell[..n]`
+/// (responses = score + contrast/4096) and `n` is returned.
 fn detect_cell<const P: usize, const W: usize, const C: usize>(
     img: &ImageView<'_>,
     (x0, y0, x1, y1): (usize, usize, usize, usize),
-    cfg: &Config,
+    t: u8,
     scratch: &mut OrbScratch<P, W, C>,
-    ls: &mut LevelStats,
 ) -> usize {
     // Scores over the cell plus a one-pixel ring (inside the image: x0 ≥ EDGE_THRESHOLD > 4).
     let (sx0, sy0) = (x0 - 1, y0 - 1);
     let (sw, sh) = (x1 - x0 + 2, y1 - y0 + 2);
-    if sw * sh > SCORE_BUF {
+    if sw * sh > SCORE_BUF || t == 0 {
         return 0;
     }
-    let thresholds = [cfg.fast_threshold, cfg.fast_min_threshold];
-    for (pass, &t) in thresholds.iter().enumerate() {
-        if t == 0 {
-            break;
-        }
-        if pass == 1 {
-            ls.fallback_cells += 1;
-        }
-        for r in 0..sh {
-            fast::score_row(
-                img,
-                sy0 + r,
-                sx0,
-                sx0 + sw,
-                t,
-                &mut scratch.scores[r * sw..(r + 1) * sw],
-            );
-        }
-        let sc = &scratch.scores[..sw * sh];
-        let mut n = 0usize;
-        for yy in 1..sh - 1 {
-            let (up, mid, dn) = (
-                &sc[(yy - 1) * sw..yy * sw],
-                &sc[yy * sw..(yy + 1) * sw],
-                &sc[(yy + 1) * sw..(yy + 2) * sw],
-            );
-            for xx in 1..sw - 1 {
-                let v = mid[xx];
-                if v == 0 {
-                    continue;
-                }
-                if v > mid[xx - 1]
-                    && v > mid[xx + 1]
-                    && v > up[xx - 1]
-                    && v > up[xx]
-                    && v > up[xx + 1]
-                    && v > dn[xx - 1]
-                    && v > dn[xx]
-                    && v > dn[xx + 1]
-                    && n < CELL_CANDIDATES
-                {
-                    let (x, y) = (sx0 + xx, sy0 + yy);
-                    // FAST score, ties ordered by circle contrast (< 1 in the fraction).
-                    let contrast = fast::circle_contrast(img, x, y);
-                    scratch.cell[n] = Candidate {
-                        x: x as u16,
-                        y: y as u16,
-                        response: f32::from(v) + contrast as f32 * (1.0 / 4096.0),
-                        selected: false,
-                    };
-                    n += 1;
-                }
+    for r in 0..sh {
+        fast::score_row(
+            img,
+            sy0 + r,
+            sx0,
+            sx0 + sw,
+            t,
+            &mut scratch.scores[r * sw..(r + 1) * sw],
+        );
+    }
+    let sc = &scratch.scores[..sw * sh];
+    let mut n = 0usize;
+    for yy in 1..sh - 1 {
+        let (up, mid, dn) = (
+            &sc[(yy - 1) * sw..yy * sw],
+            &sc[yy * sw..(yy + 1) * sw],
+            &sc[(yy + 1) * sw..(yy + 2) * sw],
+        );
+        for xx in 1..sw - 1 {
+            let v = mid[xx];
+            if v == 0 {
+                continue;
+            }
+            if v > mid[xx - 1]
+                && v > mid[xx + 1]
+                && v > up[xx - 1]
+                && v > up[xx]
+                && v > up[xx + 1]
+                && v > dn[xx - 1]
+                && v > dn[xx]
+                && v > dn[xx + 1]
+                && n < CELL_CANDIDATES
+            {
+                let (x, y) = (sx0 + xx, sy0 + yy);
+                // FAST score, ties ordered by circle contrast (< 1 in the fraction).
+                let contrast = fast::circle_contrast(img, x, y);
+                scratch.cell[n] = Candidate {
+                    x: x as u16,
+                    y: y as u16,
+                    response: f32::from(v) + contrast as f32 * (1.0 / 4096.0),
+                    selected: false,
+                };
+                n += 1;
             }
         }
-        if n > 0 {
-            return n;
-        }
     }
-    0
+    n
 }
 
 #[cfg(test)]

@@ -249,3 +249,30 @@ fn steering_makes_descriptors_rotation_invariant() {
     assert!(angle_ok * 10 >= total * 9, "angles {angle_ok}/{total}");
     assert!(close * 10 >= total * 8, "descriptors {close}/{total}");
 }
+
+#[test]
+fn skipping_needless_retries_changes_nothing() {
+    // A zero-cost costmap weighs every cell and response by exactly 1 but disables the deferred
+    // retry: the features must be identical, while the plain run did skip retries.
+    let (w, h) = (W, H);
+    let mut px = pattern(w, h, 3);
+    // Flatten a band so that some cells are empty at the first threshold.
+    for y in 60..120 {
+        for x in 0..w {
+            px[y * w + x] = 100 + ((x / 40) as u8 & 1);
+        }
+    }
+    let zeros = vec![0u8; (w / 8) * (h / 8)];
+    let cm = CostmapView::new(&zeros, w / 8, h / 8, 8).unwrap();
+    let (s_plain, plain) = extract(&px, w, h, 120, None);
+    let (s_cm, guided) = extract(&px, w, h, 120, Some(&cm));
+    let (s_plain, s_cm) = (s_plain.unwrap(), s_cm.unwrap());
+    let skipped: u32 = s_plain.levels.iter().map(|l| l.fallback_skipped).sum();
+    let retried: u32 = s_cm.levels.iter().map(|l| l.fallback_cells).sum();
+    assert!(
+        skipped > 0 && retried >= skipped,
+        "skipped {skipped}, retried {retried}"
+    );
+    assert_eq!(plain.keypoints(), guided.keypoints());
+    assert_eq!(plain.descriptors(), guided.descriptors());
+}

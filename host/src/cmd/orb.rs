@@ -82,8 +82,8 @@ pub fn run(a: &Args) -> Result<()> {
     );
     for (l, ls) in s.levels.iter().enumerate().filter(|(_, ls)| ls.cells > 0) {
         println!(
-            "  level {l}: budget {:>5}  kept {:>5}  corners {:>6}  cells {:>4} ({} at the low threshold)",
-            ls.budget, ls.kept, ls.corners, ls.cells, ls.fallback_cells
+            "  level {l}: budget {:>5}  kept {:>5}  corners {:>6}  cells {:>4} ({} retried at the low threshold, {} retries skipped)",
+            ls.budget, ls.kept, ls.corners, ls.cells, ls.fallback_cells, ls.fallback_skipped
         );
     }
     println!("median extraction time: {med:.3} ms over {n} runs (pyramid + features, one thread)");
