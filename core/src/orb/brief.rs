@@ -9,7 +9,7 @@
 //! every target.
 //!
 //! Steering: the pattern is rotated by the keypoint angle with `round(x cos θ − y sin θ)`,
-//! `round(x sin θ + y cos θ)` (half away from zero), as ORB-SLAM2 does; the rotated offsets stay
+//! `round(x sin θ + y cos θ)` (halves to even, as ORB-SLAM2's `cvRound`); the rotated offsets stay
 //! within [`PATTERN_RADIUS`] px of the keypoint, which [`super::EDGE_THRESHOLD`] guarantees to be
 //! inside the level.
 
@@ -378,15 +378,14 @@ pub const PATTERN: [[i8; 4]; 256] = [
     [-1, -6, 0, -11],
 ];
 
-/// `v` to the nearest integer, halves away from zero, as `trunc(v ± 0.5)` in `f32` (|v| < 2^22).
-///
-/// A cheaper rule than libm's `roundf` (one add and one conversion); it differs from it only
-/// where `v ± 0.5` is itself rounded (|frac(v)| within one ulp of ½), identically on every
-/// IEEE-754 target, so the pattern stays deterministic.
+/// `v` to the nearest integer, halves to even (as OpenCV's `cvRound`), for |v| < 2²²: adding
+/// 1.5·2²³ leaves the rounded integer in the low mantissa bits (IEEE-754 round-to-nearest-even),
+/// read back through the bit pattern. Only adds and integer ops, so the loop vectorises, and
+/// the result is the same on every IEEE-754 target.
 #[inline]
-fn round_half_away(v: f32) -> i32 {
-    let half = if v >= 0.0 { 0.5 } else { -0.5 };
-    (v + half) as i32
+fn round_half_even(v: f32) -> i32 {
+    const MAGIC: f32 = 12_582_912.0; // 1.5 · 2^23
+    ((v + MAGIC).to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32)
 }
 
 /// Pattern coordinates as flat arrays: point `2i` is `a` of bit `i`, point `2i + 1` is `b`.
@@ -421,8 +420,8 @@ impl RotatedPattern {
         // PATTERN_RADIUS and the i8 conversion is exact.
         for i in 0..512 {
             let (x, y) = (PATTERN_XS[i], PATTERN_YS[i]);
-            dx[i] = round_half_away(x * c - y * s) as i8;
-            dy[i] = round_half_away(x * s + y * c) as i8;
+            dx[i] = round_half_even(x * c - y * s) as i8;
+            dy[i] = round_half_even(x * s + y * c) as i8;
         }
         Self { dx, dy }
     }
@@ -488,6 +487,23 @@ mod tests {
         assert_eq!(PATTERN[0], [8, -3, 9, 5]);
         assert_eq!(PATTERN[255], [-1, -6, 0, -11]);
         assert_eq!(BLUR_TAPS.iter().sum::<u32>(), 256);
+    }
+
+    #[test]
+    fn rounding_is_half_to_even() {
+        for (v, r) in [
+            (0.5f32, 0),
+            (1.5, 2),
+            (2.5, 2),
+            (-0.5, 0),
+            (-1.5, -2),
+            (0.49999997, 0),
+            (18.4, 18),
+            (-18.6, -19),
+            (-0.2, 0),
+        ] {
+            assert_eq!(round_half_even(v), r, "{v}");
+        }
     }
 
     #[test]
