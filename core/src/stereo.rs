@@ -137,6 +137,7 @@ impl core::error::Error for StereoError {}
 /// Working memory for `N` features per image.
 pub struct StereoScratch<const N: usize> {
     order: [u16; N],
+    band: [(f32, f32); N],
     dists: [(u32, u16); N],
 }
 
@@ -152,6 +153,7 @@ impl<const N: usize> StereoScratch<N> {
     pub const fn new() -> Self {
         Self {
             order: [0; N],
+            band: [(0.0, 0.0); N],
             dists: [(0, 0); N],
         }
     }
@@ -203,6 +205,12 @@ pub fn match_into<const B: usize, const N: usize>(
             .total_cmp(&rkp[usize::from(b)].y)
             .then(a.cmp(&b))
     });
+    // Row band of every right keypoint, in whole rows: [floor(y − r), ceil(y + r)].
+    for (b, k) in scratch.band[..nr].iter_mut().zip(rkp) {
+        let r = BAND_FACTOR * scales.scale(usize::from(k.level));
+        *b = (crate::math::floor(k.y - r), crate::math::ceil(k.y + r));
+    }
+    let band = &scratch.band[..nr];
     let band_max = BAND_FACTOR * scales.scale(levels - 1);
     let min_d = 0.0f32;
     let max_d = camera.fx();
@@ -231,8 +239,8 @@ pub fn match_into<const B: usize, const N: usize>(
             if kr.y > hi {
                 break;
             }
-            let r = BAND_FACTOR * scales.scale(usize::from(kr.level));
-            if !(crate::math::floor(kr.y - r) <= row && row <= crate::math::ceil(kr.y + r)) {
+            let (lo_row, hi_row) = band[usize::from(j)];
+            if !(lo_row <= row && row <= hi_row) {
                 continue;
             }
             any = true;
