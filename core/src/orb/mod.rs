@@ -31,7 +31,7 @@
 //!
 //! **Capacity**: [`Features<N>`] holds at most `N` features (`Config::max_features ≤ N`, checked);
 //! [`OrbScratch`] holds one blurred level of the largest image and `CANDS` candidates per level;
-//! candidates beyond that are dropped in raster-cell order and counted
+//! candidates beyond that are dropped in processing order and counted
 //! ([`Stats::candidates_dropped`]). Levels narrower than `2·EDGE_THRESHOLD + 1` px are skipped
 //! and counted.
 

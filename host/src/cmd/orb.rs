@@ -5,6 +5,8 @@ use ivslam_core::orb::Config;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use crate::frontend::say;
+
 use crate::frontend::{self, Costmap, Extractor, MAX_FEATURES};
 
 /// Arguments of `ivslam orb`.
@@ -70,7 +72,7 @@ pub fn run(a: &Args) -> Result<()> {
     let n = times.len();
     let med = frontend::median_ms(&mut times);
     let s = stats.unwrap_or_default();
-    println!(
+    say!(
         "{}: {}×{}, {} features ({} levels skipped, {} candidates dropped{})",
         a.image.display(),
         img.width,
@@ -81,12 +83,12 @@ pub fn run(a: &Args) -> Result<()> {
         if s.guided { ", costmap-guided" } else { "" }
     );
     for (l, ls) in s.levels.iter().enumerate().filter(|(_, ls)| ls.cells > 0) {
-        println!(
+        say!(
             "  level {l}: budget {:>5}  kept {:>5}  corners {:>6}  cells {:>4} ({} retried at the low threshold, {} retries skipped)",
             ls.budget, ls.kept, ls.corners, ls.cells, ls.fallback_cells, ls.fallback_skipped
         );
     }
-    println!("median extraction time: {med:.3} ms over {n} runs (pyramid + features, one thread)");
+    say!("median extraction time: {med:.3} ms over {n} runs (pyramid + features, one thread)");
     if let Some(p) = &a.out {
         std::fs::write(p, frontend::keypoints_csv(&ex.features))
             .with_context(|| format!("cannot write {}", p.display()))?;

@@ -8,6 +8,8 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use crate::frontend::say;
+
 use crate::frontend::{self, Extractor, StereoBuffers, MAX_FEATURES};
 
 /// Arguments of `ivslam stereo`.
@@ -91,7 +93,7 @@ pub fn run(a: &Args) -> Result<()> {
     }
     let n = times.len();
     let med = frontend::median_ms(&mut times);
-    println!(
+    say!(
         "{} + {}: {}×{}, {} left / {} right features, {} matched ({} with candidates, {} by descriptor, {} refined, {} dropped by the median SAD {})",
         a.left.display(),
         a.right.display(),
@@ -106,8 +108,8 @@ pub fn run(a: &Args) -> Result<()> {
         st.median_rejected,
         st.median_sad
     );
-    println!("extraction of both images: {t_extract:.3} ms");
-    println!("median stereo matching time: {med:.3} ms over {n} runs (one thread)");
+    say!("extraction of both images: {t_extract:.3} ms");
+    say!("median stereo matching time: {med:.3} ms over {n} runs (one thread)");
     if let Some(p) = &a.out {
         let mut s = String::from("index,x,y,level,u_r,disparity,depth_m\n");
         for (i, (k, m)) in el

@@ -11,6 +11,23 @@ use ivslam_core::stereo::{StereoMatches, StereoScratch};
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// `println!` that carries on quietly when stdout is closed (`ivslam orb … | head`) instead of
+/// panicking, so the command's files are still written; other write errors go to stderr once
+/// per line.
+#[macro_export]
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let mut out = std::io::stdout().lock();
+        if let Err(e) = writeln!(out, $($arg)*) {
+            if e.kind() != std::io::ErrorKind::BrokenPipe {
+                eprintln!("warning: writing to stdout: {e}");
+            }
+        }
+    }};
+}
+pub use say;
+
 /// Widest image the host tools accept, px (the core's `MAX_IMAGE_WIDTH`).
 pub const MAX_WIDTH: usize = ivslam_core::pyramid::MAX_IMAGE_WIDTH;
 /// Tallest image the host tools accept, px.
