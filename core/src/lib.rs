@@ -22,11 +22,21 @@
 //! 7. [`workload`]: reference computations reduced to digests, run identically by the firmware,
 //!    the AArch64 probe and the x86 tests.
 //!
-//! 8. [`ba`]: bundle adjustment — pose-only optimisation for tracking and the sliding-window BA
-//!    (Schur complement, fixed memory), both with IV-SLAM's per-observation Huber threshold.
+//! ## The frame pipeline
 //!
-//! Stages of the frame pipeline (ORB extraction, stereo matching, costmap inference, tracking,
-//! bundle adjustment) are added on top of these, each as its own module.
+//! 8. [`cnn`]: the introspection function's int8 runtime: a checked model blob, reference and
+//!    fast kernels, an arena planned at load; it writes the costmap grid ([`costmap`]).
+//! 9. [`orb`]: ORB extraction (FAST-9 on a grid, per-level and per-cell budgets, optional costmap
+//!    guidance, intensity-centroid orientation, steered BRIEF) into a fixed-capacity
+//!    [`orb::Features`], with caller-owned [`orb::OrbScratch`].
+//! 10. [`stereo`]: ORB-SLAM2's stereo matching on rectified pairs: `u_r` and depth per left
+//!     keypoint. [`matcher`]: Hamming distance, best/second-best with the ratio test and the
+//!     rotation-consistency histogram, shared with tracking.
+//! 11. [`ba`]: bundle adjustment — pose-only optimisation for tracking and the sliding-window BA
+//!     (Schur complement, fixed memory), both with IV-SLAM's per-observation Huber threshold.
+//! 12. [`tracking`]: the stereo tracker that joins them: initialisation, constant-velocity
+//!     prediction, projection matching, pose-only BA, keyframes, the window BA, the fixed-capacity
+//!     map, and failure → re-initialisation.
 
 #![no_std]
 #![forbid(unsafe_code)]

@@ -9,7 +9,7 @@
 //! every target.
 //!
 //! Steering: the pattern is rotated by the keypoint angle with `round(x cos θ − y sin θ)`,
-//! `round(x sin θ + y cos θ)` (half away from zero), as ORB-SLAM2 does; the rotated offsets stay
+//! `round(x sin θ + y cos θ)` (halves to even, as ORB-SLAM2's `cvRound`); the rotated offsets stay
 //! within [`PATTERN_RADIUS`] px of the keypoint, which [`super::EDGE_THRESHOLD`] guarantees to be
 //! inside the level.
 
@@ -378,21 +378,36 @@ pub const PATTERN: [[i8; 4]; 256] = [
     [-1, -6, 0, -11],
 ];
 
-/// `v` to the nearest integer, halves away from zero, as `trunc(v ± 0.5)` in `f32` (|v| < 2^22).
-///
-/// A cheaper rule than libm's `roundf` (one add and one conversion); it differs from it only
-/// where `v ± 0.5` is itself rounded (|frac(v)| within one ulp of ½), identically on every
-/// IEEE-754 target, so the pattern stays deterministic.
+/// `v` to the nearest integer, halves to even (as OpenCV's `cvRound`), for |v| < 2²²: adding
+/// 1.5·2²³ leaves the rounded integer in the low mantissa bits (IEEE-754 round-to-nearest-even),
+/// read back through the bit pattern. Only adds and integer ops, so the loop vectorises, and
+/// the result is the same on every IEEE-754 target.
 #[inline]
-fn round_half_away(v: f32) -> i32 {
-    (if v >= 0.0 { v + 0.5 } else { v - 0.5 }) as i32
+fn round_half_even(v: f32) -> i32 {
+    const MAGIC: f32 = 12_582_912.0; // 1.5 · 2^23
+    ((v + MAGIC).to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32)
 }
 
-/// The pattern rotated by one angle: offsets as `(dx, dy)` pairs, bit order as [`PATTERN`].
+/// Pattern coordinates as flat arrays: point `2i` is `a` of bit `i`, point `2i + 1` is `b`.
+const fn pattern_coords(dim: usize) -> [f32; 512] {
+    let mut o = [0f32; 512];
+    let mut i = 0;
+    while i < 256 {
+        o[2 * i] = PATTERN[i][dim] as f32;
+        o[2 * i + 1] = PATTERN[i][2 + dim] as f32;
+        i += 1;
+    }
+    o
+}
+const PATTERN_XS: [f32; 512] = pattern_coords(0);
+const PATTERN_YS: [f32; 512] = pattern_coords(1);
+
+/// The pattern rotated by one angle: the offset of every point (bit `i` compares points `2i`
+/// and `2i + 1`).
 #[derive(Clone, Copy)]
 pub struct RotatedPattern {
-    /// `[dx_a, dy_a, dx_b, dy_b]` per bit.
-    pub offsets: [[i8; 4]; 256],
+    dx: [i8; 512],
+    dy: [i8; 512],
 }
 
 impl RotatedPattern {
@@ -400,18 +415,26 @@ impl RotatedPattern {
     pub fn new(angle_deg: f32) -> Self {
         let a = angle_deg * (crate::math::PI_F32 / 180.0);
         let (s, c) = (crate::math::sin(a), crate::math::cos(a));
-        let mut offsets = [[0i8; 4]; 256];
-        for (o, p) in offsets.iter_mut().zip(PATTERN.iter()) {
-            for k in 0..2 {
-                let (x, y) = (f32::from(p[2 * k]), f32::from(p[2 * k + 1]));
-                let rx = round_half_away(x * c - y * s);
-                let ry = round_half_away(x * s + y * c);
-                // |rx|, |ry| ≤ 19 by construction (|x|, |y| ≤ 13).
-                o[2 * k] = rx.clamp(-(PATTERN_RADIUS as i32), PATTERN_RADIUS as i32) as i8;
-                o[2 * k + 1] = ry.clamp(-(PATTERN_RADIUS as i32), PATTERN_RADIUS as i32) as i8;
-            }
+        let (mut dx, mut dy) = ([0i8; 512], [0i8; 512]);
+        // Branch-free over flat arrays (vectorisable): |x|, |y| ≤ 13, so |rotated| ≤ 18.4 <
+        // PATTERN_RADIUS and the i8 conversion is exact.
+        for i in 0..512 {
+            let (x, y) = (PATTERN_XS[i], PATTERN_YS[i]);
+            dx[i] = round_half_even(x * c - y * s) as i8;
+            dy[i] = round_half_even(x * s + y * c) as i8;
         }
-        Self { offsets }
+        Self { dx, dy }
+    }
+
+    /// `[dx_a, dy_a, dx_b, dy_b]` of bit `i` (`i < 256`).
+    pub fn pair(&self, i: usize) -> [i8; 4] {
+        let i = i.min(255);
+        [
+            self.dx[2 * i],
+            self.dy[2 * i],
+            self.dx[2 * i + 1],
+            self.dy[2 * i + 1],
+        ]
     }
 }
 
@@ -425,25 +448,24 @@ pub fn describe(
     y: usize,
     rot: &RotatedPattern,
 ) -> Descriptor {
-    let mut d = [0u8; 32];
-    let centre = (y * width + x) as isize;
     let w = width as isize;
-    let px = |dx: i8, dy: i8| -> u8 {
+    let centre = (y * width + x) as isize;
+    let mut v = [0u8; 512];
+    for ((o, &dx), &dy) in v.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
         let i = centre + isize::from(dy) * w + isize::from(dx);
-        if i < 0 {
+        *o = if i < 0 {
             0
         } else {
             blurred.get(i as usize).copied().unwrap_or(0)
+        };
+    }
+    let mut d = [0u8; 32];
+    for (byte, chunk) in d.iter_mut().zip(v.chunks_exact(16)) {
+        let mut b = 0u8;
+        for bit in 0..8 {
+            b |= u8::from(chunk[2 * bit] < chunk[2 * bit + 1]) << bit;
         }
-    };
-    for (byte, chunk) in d.iter_mut().zip(rot.offsets.chunks_exact(8)) {
-        let mut v = 0u8;
-        for (bit, o) in chunk.iter().enumerate() {
-            if px(o[0], o[1]) < px(o[2], o[3]) {
-                v |= 1 << bit;
-            }
-        }
-        *byte = v;
+        *byte = b;
     }
     d
 }
@@ -468,12 +490,30 @@ mod tests {
     }
 
     #[test]
+    fn rounding_is_half_to_even() {
+        for (v, r) in [
+            (0.5f32, 0),
+            (1.5, 2),
+            (2.5, 2),
+            (-0.5, 0),
+            (-1.5, -2),
+            (0.49999997, 0),
+            (18.4, 18),
+            (-18.6, -19),
+            (-0.2, 0),
+        ] {
+            assert_eq!(round_half_even(v), r, "{v}");
+        }
+    }
+
+    #[test]
     fn rotation_by_zero_is_identity_and_by_90_swaps() {
         let r0 = RotatedPattern::new(0.0);
-        assert_eq!(r0.offsets, PATTERN);
         let r90 = RotatedPattern::new(90.0);
-        for (o, p) in r90.offsets.iter().zip(PATTERN.iter()) {
-            assert_eq!([o[0], o[1]], [-p[1], p[0]]);
+        for (i, p) in PATTERN.iter().enumerate() {
+            assert_eq!(r0.pair(i), *p);
+            let o = r90.pair(i);
+            assert_eq!([o[0], o[1], o[2], o[3]], [-p[1], p[0], -p[3], p[2]]);
         }
     }
 
