@@ -221,9 +221,46 @@ pub struct WindowBa<T: Real, const KF: usize, const P: usize, const O: usize> {
     grad: [Vector6<T>; KF],
     damp: [Vector6<T>; KF],
     step: [Vector6<T>; KF],
-    pose_backup: [Se3<T>; KF],
+    pose_backup: heapless::Vec<Se3<T>, KF>,
     point_backup: [Vector3<T>; P],
 }
+
+macro_rules! impl_const_new {
+    ($t:ty) => {
+        impl<const KF: usize, const P: usize, const O: usize> WindowBa<$t, KF, P, O> {
+            /// An empty problem as a `const fn`, so a firmware can hold the solver in a
+            /// `static` (the generic [`WindowBa::new`] cannot be `const`).
+            pub const fn new_const() -> Self {
+                const Z6: Matrix6<$t> =
+                    Matrix6::from_array_storage(nalgebra::ArrayStorage([[0.0; 6]; 6]));
+                const V6: Vector6<$t> =
+                    Vector6::from_array_storage(nalgebra::ArrayStorage([[0.0; 6]; 1]));
+                const V3: Vector3<$t> =
+                    Vector3::from_array_storage(nalgebra::ArrayStorage([[0.0; 3]; 1]));
+                Self {
+                    keyframes: heapless::Vec::new(),
+                    points: heapless::Vec::new(),
+                    observations: heapless::Vec::new(),
+                    outlier: [false; O],
+                    chi2: [0.0; O],
+                    order: [0; O],
+                    point_start: [0; P],
+                    point_count: [0; P],
+                    free_col: [NOT_FREE; KF],
+                    s: [[Z6; KF]; KF],
+                    rhs: [V6; KF],
+                    grad: [V6; KF],
+                    damp: [V6; KF],
+                    step: [V6; KF],
+                    pose_backup: heapless::Vec::new(),
+                    point_backup: [V3; P],
+                }
+            }
+        }
+    };
+}
+impl_const_new!(f32);
+impl_const_new!(f64);
 
 impl<T: Real, const KF: usize, const P: usize, const O: usize> Default for WindowBa<T, KF, P, O> {
     fn default() -> Self {
@@ -233,7 +270,8 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> Default for Windo
 
 impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P, O> {
     /// An empty problem. Large instances should be built in place (the host builds them on its
-    /// core-stack thread).
+    /// core-stack thread); a firmware uses the `const fn` `new_const` (f32 and f64) for a
+    /// `static`.
     pub fn new() -> Self {
         Self {
             keyframes: heapless::Vec::new(),
@@ -250,7 +288,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
             grad: [Vector6::zeros(); KF],
             damp: [Vector6::zeros(); KF],
             step: [Vector6::zeros(); KF],
-            pose_backup: [Se3::identity(); KF],
+            pose_backup: heapless::Vec::new(),
             point_backup: [Vector3::zeros(); P],
         }
     }
@@ -765,8 +803,10 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
             self.points[j] += dp;
         }
         let mut c = 0;
+        self.pose_backup.clear();
         for k in 0..self.keyframes.len() {
-            self.pose_backup[k] = self.keyframes[k].cam_from_world;
+            // Same capacity as `keyframes`: cannot fail.
+            let _ = self.pose_backup.push(self.keyframes[k].cam_from_world);
             x_sq += self.keyframes[k].cam_from_world.trans.norm_squared();
             if self.keyframes[k].fixed || c >= nf {
                 continue;
@@ -784,8 +824,8 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
         for j in 0..self.points.len() {
             self.points[j] = self.point_backup[j];
         }
-        for k in 0..self.keyframes.len() {
-            self.keyframes[k].cam_from_world = self.pose_backup[k];
+        for (k, b) in self.keyframes.iter_mut().zip(self.pose_backup.iter()) {
+            k.cam_from_world = *b;
         }
     }
 }
@@ -1022,6 +1062,18 @@ mod tests {
             let d = a.cam_from_world.cast::<f64>().trans - b.cam_from_world.trans;
             assert!(d.norm() < 1e-3, "{d:?}");
         }
+    }
+
+    /// A firmware can hold the preset's solver in a `static`.
+    static STATIC_BA: crate::preset::qvga::WindowBa = crate::preset::qvga::WindowBa::new_const();
+
+    #[test]
+    fn const_constructor_is_empty() {
+        assert!(STATIC_BA.keyframes().is_empty() && STATIC_BA.observations().is_empty());
+        let a: Box<WindowBa<f64, 3, 5, 7>> = Box::new(WindowBa::<f64, 3, 5, 7>::new_const());
+        let b: Box<WindowBa<f64, 3, 5, 7>> = Box::default();
+        assert_eq!(a.s, b.s);
+        assert_eq!(a.point_backup, b.point_backup);
     }
 
     #[test]
