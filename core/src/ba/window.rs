@@ -1064,6 +1064,55 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// Arbitrary (finite) garbage: wild poses, points on or behind the camera plane, huge
+        /// measurements, zero weights. Solve returns Ok or Err and the values stay finite.
+        #[test]
+        fn random_problems_never_panic(
+            seed in 0u64..1_000_000,
+            n_kf in 1usize..4,
+            n_pts in 1usize..6,
+            scale in proptest::sample::select(std::vec![1e-3f32, 1.0, 1e3, 1e8]),
+        ) {
+            let mut rng = Rng::new(seed);
+            let mut u = |s: f32| (rng.uniform(-1.0, 1.0) as f32) * s;
+            let mut ba: Box<WindowBa<f32, 4, 6, 24>> = Box::default();
+            let c = cam().cast::<f32>();
+            for k in 0..n_kf {
+                let xi = Vector6::new(u(scale), u(scale), u(scale), u(4.0), u(4.0), u(4.0));
+                ba.add_keyframe(Se3::exp(&xi), k == 0 && u(1.0) > 0.0).unwrap();
+            }
+            for _ in 0..n_pts {
+                ba.add_point(Vector3::new(u(scale), u(scale), u(scale))).unwrap();
+            }
+            for k in 0..n_kf {
+                for j in 0..n_pts {
+                    let m = if u(1.0) > 0.0 {
+                        Measurement::Stereo { u_l: u(scale * 1e3), v: u(scale * 1e3), u_r: u(scale * 1e3) }
+                    } else {
+                        Measurement::Mono { u: u(1e3), v: u(1e3) }
+                    };
+                    let mut o = WindowObservation::new(k as u16, j as u32, m, (j % 8) as u8, u(1.0).abs());
+                    if u(1.0) > 0.8 {
+                        o.inv_sigma2 = 0.0;
+                    }
+                    ba.add_observation(o).unwrap();
+                }
+            }
+            let cfg = if u(1.0) > 0.0 { WindowConfig::default() } else { WindowConfig::converge(20) };
+            if let Ok(stats) = ba.solve(&c, &cfg) {
+                proptest::prop_assert!(stats.iterations <= 20);
+                for k in ba.keyframes() {
+                    proptest::prop_assert!(k.cam_from_world.is_finite());
+                }
+                for p in ba.points() {
+                    proptest::prop_assert!(p.iter().all(|x| x.is_finite()));
+                }
+            }
+        }
+    }
+
     /// A firmware can hold the preset's solver in a `static`.
     static STATIC_BA: crate::preset::qvga::WindowBa = crate::preset::qvga::WindowBa::new_const();
 
