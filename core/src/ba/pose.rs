@@ -489,6 +489,29 @@ mod tests {
     }
 
     #[test]
+    fn stops_early_below_ten_inliers() {
+        let t = truth();
+        let s = scene(&t, 12, 0.5, 5, 17);
+        let obs: Vec<_> = s
+            .iter()
+            .map(|(p, m, _)| PoseObservation::new(*p, *m, 0, 1.0))
+            .collect();
+        let (mut x2, mut inl) = (vec![0.0; 12], vec![false; 12]);
+        let r = optimize_pose(
+            &cam(),
+            &perturbed(),
+            &obs,
+            &PoseConfig::default(),
+            &mut x2,
+            &mut inl,
+        )
+        .unwrap();
+        assert!(r.inliers < 10);
+        assert_eq!(r.stats.rounds, 1);
+        assert_eq!(r.stats.iterations, 10);
+    }
+
+    #[test]
     fn f32_matches_f64() {
         let t = truth();
         let s = scene(&t, 120, 1.0, 10, 11);

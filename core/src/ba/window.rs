@@ -1003,6 +1003,26 @@ mod tests {
     }
 
     #[test]
+    fn older_keyframes_held_fixed() {
+        // Keyframes 0 and 1 are outside the window (fixed at their true poses); 2..6 free.
+        let sim = simulate(6, 250, 1.0, 0.0, 0.0, 31);
+        let mut ba = load(&sim, |_| 1.0, 32);
+        ba.keyframes[1] = Keyframe {
+            cam_from_world: sim.poses[1],
+            fixed: true,
+        };
+        let stats = ba.solve(&cam(), &WindowConfig::default()).unwrap();
+        assert_eq!(stats.free_keyframes, 4);
+        assert_eq!(ba.keyframes()[0].cam_from_world, sim.poses[0]);
+        assert_eq!(ba.keyframes()[1].cam_from_world, sim.poses[1]);
+        assert!(
+            pose_rms(&ba, &sim) < 0.02,
+            "pose rms {}",
+            pose_rms(&ba, &sim)
+        );
+    }
+
+    #[test]
     fn per_observation_delta_beats_uniform_delta_on_gross_outliers() {
         // 20 % of the points sit on a "moving object" (consistent 8 px bias after keyframe 0).
         let sim = simulate(6, 300, 1.0, 0.2, 8.0, 9);
