@@ -279,6 +279,13 @@ pub fn optimize_pose<T: Real>(
     let mut inliers = usable;
     for round in 0..config.rounds {
         let robust = round < config.robust_rounds;
+        // Each round restarts from the initial pose: an inlier of the last round's pose that
+        // is behind the initial pose sits this round out (the classification after the round
+        // re-tests every observation, so it can come back).
+        for (o, f) in observations.iter().zip(inlier.iter_mut()) {
+            *f = *f
+                && residual(camera, cam_from_world_init, &o.point_world, &o.measurement).is_some();
+        }
         let (p, c) = levenberg_marquardt(
             camera,
             cam_from_world_init,

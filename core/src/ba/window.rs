@@ -460,6 +460,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
             self.classify(camera);
         }
         if config.final_iterations > 0 {
+            self.exclude_unprojectable(camera);
             stats.termination = self.levenberg_marquardt(
                 camera,
                 false,
@@ -473,6 +474,15 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
         }
         stats.outliers = self.classify(camera);
         Ok(stats)
+    }
+
+    /// Flags observations whose point is not in front of their camera now.
+    fn exclude_unprojectable(&mut self, camera: &StereoCamera<T>) {
+        for (o, out) in self.observations.iter().zip(self.outlier.iter_mut()) {
+            let pose = &self.keyframes[usize::from(o.keyframe)].cam_from_world;
+            *out = *out
+                || residual(camera, pose, &self.points[o.point as usize], &o.measurement).is_none();
+        }
     }
 
     /// χ² of every observation and its outlier flag (gate unscaled by q, or behind camera).
