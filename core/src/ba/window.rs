@@ -203,6 +203,19 @@ struct PointBlock<T: Real, const KF: usize> {
     used: usize,
 }
 
+impl<T: Real, const KF: usize> PointBlock<T, KF> {
+    fn new() -> Self {
+        Self {
+            v: Matrix3::zeros(),
+            g: Vector3::zeros(),
+            w: [Matrix6x3::zeros(); KF],
+            col: [0; KF],
+            n: 0,
+            used: 0,
+        }
+    }
+}
+
 /// The sliding-window BA problem and solver, all storage inline (see the module docs).
 pub struct WindowBa<T: Real, const KF: usize, const P: usize, const O: usize> {
     keyframes: heapless::Vec<Keyframe<T>, KF>,
@@ -602,14 +615,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
         let mut tr = TrustRegion::new(T::lit(INITIAL_TRUST_RADIUS));
         let nf = stats.free_keyframes as usize;
         let np = self.points.len();
-        let mut block = PointBlock {
-            v: Matrix3::zeros(),
-            g: Vector3::zeros(),
-            w: [Matrix6x3::zeros(); KF],
-            col: [0; KF],
-            n: 0,
-            used: 0,
-        };
+        let mut block = PointBlock::new();
         let mut fresh = true;
         for _ in 0..iterations {
             stats.iterations += 1;
@@ -678,7 +684,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
                 if config.parameter_tolerance > T::zero() {
                     let tol = config.parameter_tolerance;
                     if math::sqrt(step_sq) <= tol * (math::sqrt(x_sq) + tol) {
-                        self.restore(nf);
+                        self.restore();
                         return Termination::ParameterTolerance;
                     }
                 }
@@ -700,7 +706,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
                     }
                 }
                 if !accepted {
-                    self.restore(nf);
+                    self.restore();
                 }
             }
             fresh = accepted;
@@ -764,7 +770,8 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
     }
 
     /// Back-substitutes the points, applies the step to points and free poses (keeping
-    /// backups); returns the model decrease, `‖δ‖²` and `‖x‖²`.
+    /// backups); returns the model decrease, `‖δ‖²` and `‖x‖²` (points and pose translations:
+    /// the scale the parameter tolerance is relative to).
     fn apply_step(
         &mut self,
         camera: &StereoCamera<T>,
@@ -777,14 +784,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
         let mut model = T::zero();
         let mut step_sq = T::zero();
         let mut x_sq = T::zero();
-        let mut block = PointBlock {
-            v: Matrix3::zeros(),
-            g: Vector3::zeros(),
-            w: [Matrix6x3::zeros(); KF],
-            col: [0; KF],
-            n: 0,
-            used: 0,
-        };
+        let mut block = PointBlock::new();
         // Points first: their blocks are linearised at the current (old) poses.
         for j in 0..self.points.len() {
             self.point_backup[j] = self.points[j];
@@ -830,7 +830,8 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
         (model, step_sq, x_sq)
     }
 
-    fn restore(&mut self, _nf: usize) {
+    /// Puts back the values saved by [`Self::apply_step`].
+    fn restore(&mut self) {
         for j in 0..self.points.len() {
             self.points[j] = self.point_backup[j];
         }
