@@ -59,6 +59,7 @@ print(f"problem: {problem} ({ours['keyframes']} keyframes, {ours['points']} poin
 print(f"{'':8} {'initial cost':>16} {'final cost':>16} {'iterations':>10} {'median solve':>13}")
 print(f"{'ivslam':8} {ours['initial_cost']:16.6f} {co:16.6f} {ours['iterations']:10d} {t_ours:10.2f} ms")
 print(f"{'ceres':8} {float(ceres['initial_cost']):16.6f} {cf:16.6f} {int(ceres['iterations']):10d} {t_ceres:10.2f} ms   ({ceres['linear_solver']}, {ceres['termination']})")
+print(f"ceres time split (last run): jacobians {float(ceres['jacobian_ms']):.1f} ms, residuals {float(ceres['residual_ms']):.1f} ms, linear solver {float(ceres['linear_solver_ms']):.1f} ms")
 print(f"final cost relative difference {rel:.3e}  (target ≤ 1e-6: {'PASS' if rel <= 1e-6 else 'FAIL'})")
 print(f"time ratio ivslam/ceres {ratio:.3f}  (target ≤ 0.5: {'PASS' if ratio <= 0.5 else 'FAIL'}; median of {runs} runs each, one thread)")
 PY

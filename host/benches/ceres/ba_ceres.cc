@@ -7,7 +7,8 @@
 // angle-axis + translation of T_cw (what the file stores), with automatic differentiation.
 //
 // usage: ba_ceres PROBLEM.txt [MAX_ITER] [dense_schur|sparse_schur]
-// prints `key value` lines: initial_cost, final_cost, iterations, solve_ms, termination.
+// prints `key value` lines: initial_cost, final_cost, iterations, solve_ms, the time split
+// (jacobian_ms, residual_ms, linear_solver_ms), termination.
 
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
@@ -151,6 +152,9 @@ int main(int argc, char** argv) {
   std::printf("solve_ms %.3f\n",
               std::chrono::duration<double, std::milli>(t1 - t0).count());
   std::printf("ceres_total_ms %.3f\n", summary.total_time_in_seconds * 1e3);
+  std::printf("jacobian_ms %.3f\n", summary.jacobian_evaluation_time_in_seconds * 1e3);
+  std::printf("residual_ms %.3f\n", summary.residual_evaluation_time_in_seconds * 1e3);
+  std::printf("linear_solver_ms %.3f\n", summary.linear_solver_time_in_seconds * 1e3);
   std::printf("linear_solver %s\n", solver.c_str());
   std::printf("termination %s\n", ceres::TerminationTypeToString(summary.termination_type));
   return summary.IsSolutionUsable() ? 0 : 1;
