@@ -18,6 +18,14 @@ enum Command {
     /// Print the core's memory per component for a preset (what a board must hold).
     Audit(cmd::audit::Args),
     /// Solve a stereo bundle-adjustment problem file (Schur-complement LM, per-observation Huber).
+    ///
+    /// Reads the text format of shared/data/ba/README.md and solves it with the core's
+    /// sliding-window BA: Levenberg-Marquardt, points eliminated by the Schur complement,
+    /// per-observation Huber thresholds from the file, pose 0 fixed. By default it runs to
+    /// convergence with Ceres' tolerances (function 1e-8, gradient 1e-12, parameter 1e-10) and
+    /// prints the initial and final cost as ½Σρ (Ceres' convention), the iterations, the solve
+    /// time and the accuracy against the file's ground truth. host/benches/ba_vs_ceres.sh runs
+    /// it beside Ceres on the same file.
     Ba(cmd::ba::Args),
 }
 

@@ -7,14 +7,6 @@ use std::path::PathBuf;
 
 /// Arguments of `ivslam ba`.
 #[derive(clap::Args, Debug)]
-#[command(
-    long_about = "Solve a stereo bundle-adjustment problem (the text format of \
-    shared/data/ba/README.md) with the core's sliding-window BA: Levenberg-Marquardt, points \
-    eliminated by the Schur complement, per-observation Huber thresholds from the file, pose 0 \
-    fixed. By default it runs to convergence with Ceres' tolerances (function 1e-8, gradient \
-    1e-12, parameter 1e-10) and prints the initial and final cost as ½Σρ (Ceres' convention), \
-    the iterations, the solve time and the accuracy against the file's ground truth."
-)]
 pub struct Args {
     /// The problem file.
     pub problem: PathBuf,
