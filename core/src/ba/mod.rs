@@ -23,7 +23,7 @@
 //!
 //! Both optimisers are Levenberg–Marquardt on the left SE(3) perturbation `T ← exp(ξ)·T`,
 //! `ξ = (ρ, ω)`, with Marquardt's diagonal damping `H + diag(H)/μ` (diagonal clamped to
-//! [`MIN_LM_DIAGONAL`, `MAX_LM_DIAGONAL`]) and Nielsen's trust-region update of `μ` — the
+//! [[`MIN_LM_DIAGONAL`], [`MAX_LM_DIAGONAL`]]) and Nielsen's trust-region update of `μ` — the
 //! strategy of Ceres' `LEVENBERG_MARQUARDT`. An *iteration* is one damped solve, accepted or
 //! not (Ceres' count). Budgets are fixed counts; the optional tolerances stop earlier, which is
 //! still deterministic.
