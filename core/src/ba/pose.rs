@@ -279,6 +279,13 @@ pub fn optimize_pose<T: Real>(
     let mut inliers = usable;
     for round in 0..config.rounds {
         let robust = round < config.robust_rounds;
+        // Each round restarts from the initial pose: an inlier of the last round's pose that
+        // is behind the initial pose sits this round out (the classification after the round
+        // re-tests every observation, so it can come back).
+        for (o, f) in observations.iter().zip(inlier.iter_mut()) {
+            *f = *f
+                && residual(camera, cam_from_world_init, &o.point_world, &o.measurement).is_some();
+        }
         let (p, c) = levenberg_marquardt(
             camera,
             cam_from_world_init,
@@ -486,6 +493,29 @@ mod tests {
                 "{n_bad} shifted by {shift}: per-observation {informed} vs floor {floor}"
             );
         }
+    }
+
+    #[test]
+    fn stops_early_below_ten_inliers() {
+        let t = truth();
+        let s = scene(&t, 12, 0.5, 5, 17);
+        let obs: Vec<_> = s
+            .iter()
+            .map(|(p, m, _)| PoseObservation::new(*p, *m, 0, 1.0))
+            .collect();
+        let (mut x2, mut inl) = (vec![0.0; 12], vec![false; 12]);
+        let r = optimize_pose(
+            &cam(),
+            &perturbed(),
+            &obs,
+            &PoseConfig::default(),
+            &mut x2,
+            &mut inl,
+        )
+        .unwrap();
+        assert!(r.inliers < 10);
+        assert_eq!(r.stats.rounds, 1);
+        assert_eq!(r.stats.iterations, 10);
     }
 
     #[test]

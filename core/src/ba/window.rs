@@ -203,6 +203,19 @@ struct PointBlock<T: Real, const KF: usize> {
     used: usize,
 }
 
+impl<T: Real, const KF: usize> PointBlock<T, KF> {
+    fn new() -> Self {
+        Self {
+            v: Matrix3::zeros(),
+            g: Vector3::zeros(),
+            w: [Matrix6x3::zeros(); KF],
+            col: [0; KF],
+            n: 0,
+            used: 0,
+        }
+    }
+}
+
 /// The sliding-window BA problem and solver, all storage inline (see the module docs).
 pub struct WindowBa<T: Real, const KF: usize, const P: usize, const O: usize> {
     keyframes: heapless::Vec<Keyframe<T>, KF>,
@@ -221,9 +234,46 @@ pub struct WindowBa<T: Real, const KF: usize, const P: usize, const O: usize> {
     grad: [Vector6<T>; KF],
     damp: [Vector6<T>; KF],
     step: [Vector6<T>; KF],
-    pose_backup: [Se3<T>; KF],
+    pose_backup: heapless::Vec<Se3<T>, KF>,
     point_backup: [Vector3<T>; P],
 }
+
+macro_rules! impl_const_new {
+    ($t:ty) => {
+        impl<const KF: usize, const P: usize, const O: usize> WindowBa<$t, KF, P, O> {
+            /// An empty problem as a `const fn`, so a firmware can hold the solver in a
+            /// `static` (the generic [`WindowBa::new`] cannot be `const`).
+            pub const fn new_const() -> Self {
+                const Z6: Matrix6<$t> =
+                    Matrix6::from_array_storage(nalgebra::ArrayStorage([[0.0; 6]; 6]));
+                const V6: Vector6<$t> =
+                    Vector6::from_array_storage(nalgebra::ArrayStorage([[0.0; 6]; 1]));
+                const V3: Vector3<$t> =
+                    Vector3::from_array_storage(nalgebra::ArrayStorage([[0.0; 3]; 1]));
+                Self {
+                    keyframes: heapless::Vec::new(),
+                    points: heapless::Vec::new(),
+                    observations: heapless::Vec::new(),
+                    outlier: [false; O],
+                    chi2: [0.0; O],
+                    order: [0; O],
+                    point_start: [0; P],
+                    point_count: [0; P],
+                    free_col: [NOT_FREE; KF],
+                    s: [[Z6; KF]; KF],
+                    rhs: [V6; KF],
+                    grad: [V6; KF],
+                    damp: [V6; KF],
+                    step: [V6; KF],
+                    pose_backup: heapless::Vec::new(),
+                    point_backup: [V3; P],
+                }
+            }
+        }
+    };
+}
+impl_const_new!(f32);
+impl_const_new!(f64);
 
 impl<T: Real, const KF: usize, const P: usize, const O: usize> Default for WindowBa<T, KF, P, O> {
     fn default() -> Self {
@@ -233,7 +283,8 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> Default for Windo
 
 impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P, O> {
     /// An empty problem. Large instances should be built in place (the host builds them on its
-    /// core-stack thread).
+    /// core-stack thread); a firmware uses the `const fn` `new_const` (f32 and f64) for a
+    /// `static`.
     pub fn new() -> Self {
         Self {
             keyframes: heapless::Vec::new(),
@@ -250,7 +301,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
             grad: [Vector6::zeros(); KF],
             damp: [Vector6::zeros(); KF],
             step: [Vector6::zeros(); KF],
-            pose_backup: [Se3::identity(); KF],
+            pose_backup: heapless::Vec::new(),
             point_backup: [Vector3::zeros(); P],
         }
     }
@@ -422,6 +473,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
             self.classify(camera);
         }
         if config.final_iterations > 0 {
+            self.exclude_unprojectable(camera);
             stats.termination = self.levenberg_marquardt(
                 camera,
                 false,
@@ -435,6 +487,15 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
         }
         stats.outliers = self.classify(camera);
         Ok(stats)
+    }
+
+    /// Flags observations whose point is not in front of their camera now.
+    fn exclude_unprojectable(&mut self, camera: &StereoCamera<T>) {
+        for (o, out) in self.observations.iter().zip(self.outlier.iter_mut()) {
+            let pose = &self.keyframes[usize::from(o.keyframe)].cam_from_world;
+            *out = *out
+                || residual(camera, pose, &self.points[o.point as usize], &o.measurement).is_none();
+        }
     }
 
     /// χ² of every observation and its outlier flag (gate unscaled by q, or behind camera).
@@ -554,14 +615,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
         let mut tr = TrustRegion::new(T::lit(INITIAL_TRUST_RADIUS));
         let nf = stats.free_keyframes as usize;
         let np = self.points.len();
-        let mut block = PointBlock {
-            v: Matrix3::zeros(),
-            g: Vector3::zeros(),
-            w: [Matrix6x3::zeros(); KF],
-            col: [0; KF],
-            n: 0,
-            used: 0,
-        };
+        let mut block = PointBlock::new();
         let mut fresh = true;
         for _ in 0..iterations {
             stats.iterations += 1;
@@ -630,7 +684,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
                 if config.parameter_tolerance > T::zero() {
                     let tol = config.parameter_tolerance;
                     if math::sqrt(step_sq) <= tol * (math::sqrt(x_sq) + tol) {
-                        self.restore(nf);
+                        self.restore();
                         return Termination::ParameterTolerance;
                     }
                 }
@@ -652,7 +706,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
                     }
                 }
                 if !accepted {
-                    self.restore(nf);
+                    self.restore();
                 }
             }
             fresh = accepted;
@@ -716,7 +770,8 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
     }
 
     /// Back-substitutes the points, applies the step to points and free poses (keeping
-    /// backups); returns the model decrease, `‖δ‖²` and `‖x‖²`.
+    /// backups); returns the model decrease, `‖δ‖²` and `‖x‖²` (points and pose translations:
+    /// the scale the parameter tolerance is relative to).
     fn apply_step(
         &mut self,
         camera: &StereoCamera<T>,
@@ -729,14 +784,7 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
         let mut model = T::zero();
         let mut step_sq = T::zero();
         let mut x_sq = T::zero();
-        let mut block = PointBlock {
-            v: Matrix3::zeros(),
-            g: Vector3::zeros(),
-            w: [Matrix6x3::zeros(); KF],
-            col: [0; KF],
-            n: 0,
-            used: 0,
-        };
+        let mut block = PointBlock::new();
         // Points first: their blocks are linearised at the current (old) poses.
         for j in 0..self.points.len() {
             self.point_backup[j] = self.points[j];
@@ -765,8 +813,10 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
             self.points[j] += dp;
         }
         let mut c = 0;
+        self.pose_backup.clear();
         for k in 0..self.keyframes.len() {
-            self.pose_backup[k] = self.keyframes[k].cam_from_world;
+            // Same capacity as `keyframes`: cannot fail.
+            let _ = self.pose_backup.push(self.keyframes[k].cam_from_world);
             x_sq += self.keyframes[k].cam_from_world.trans.norm_squared();
             if self.keyframes[k].fixed || c >= nf {
                 continue;
@@ -780,12 +830,13 @@ impl<T: Real, const KF: usize, const P: usize, const O: usize> WindowBa<T, KF, P
         (model, step_sq, x_sq)
     }
 
-    fn restore(&mut self, _nf: usize) {
+    /// Puts back the values saved by [`Self::apply_step`].
+    fn restore(&mut self) {
         for j in 0..self.points.len() {
             self.points[j] = self.point_backup[j];
         }
-        for k in 0..self.keyframes.len() {
-            self.keyframes[k].cam_from_world = self.pose_backup[k];
+        for (k, b) in self.keyframes.iter_mut().zip(self.pose_backup.iter()) {
+            k.cam_from_world = *b;
         }
     }
 }
@@ -963,6 +1014,26 @@ mod tests {
     }
 
     #[test]
+    fn older_keyframes_held_fixed() {
+        // Keyframes 0 and 1 are outside the window (fixed at their true poses); 2..6 free.
+        let sim = simulate(6, 250, 1.0, 0.0, 0.0, 31);
+        let mut ba = load(&sim, |_| 1.0, 32);
+        ba.keyframes[1] = Keyframe {
+            cam_from_world: sim.poses[1],
+            fixed: true,
+        };
+        let stats = ba.solve(&cam(), &WindowConfig::default()).unwrap();
+        assert_eq!(stats.free_keyframes, 4);
+        assert_eq!(ba.keyframes()[0].cam_from_world, sim.poses[0]);
+        assert_eq!(ba.keyframes()[1].cam_from_world, sim.poses[1]);
+        assert!(
+            pose_rms(&ba, &sim) < 0.02,
+            "pose rms {}",
+            pose_rms(&ba, &sim)
+        );
+    }
+
+    #[test]
     fn per_observation_delta_beats_uniform_delta_on_gross_outliers() {
         // 20 % of the points sit on a "moving object" (consistent 8 px bias after keyframe 0).
         let sim = simulate(6, 300, 1.0, 0.2, 8.0, 9);
@@ -1022,6 +1093,67 @@ mod tests {
             let d = a.cam_from_world.cast::<f64>().trans - b.cam_from_world.trans;
             assert!(d.norm() < 1e-3, "{d:?}");
         }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// Arbitrary (finite) garbage: wild poses, points on or behind the camera plane, huge
+        /// measurements, zero weights. Solve returns Ok or Err and the values stay finite.
+        #[test]
+        fn random_problems_never_panic(
+            seed in 0u64..1_000_000,
+            n_kf in 1usize..4,
+            n_pts in 1usize..6,
+            scale in proptest::sample::select(std::vec![1e-3f32, 1.0, 1e3, 1e8]),
+        ) {
+            let mut rng = Rng::new(seed);
+            let mut u = |s: f32| (rng.uniform(-1.0, 1.0) as f32) * s;
+            let mut ba: Box<WindowBa<f32, 4, 6, 24>> = Box::default();
+            let c = cam().cast::<f32>();
+            for k in 0..n_kf {
+                let xi = Vector6::new(u(scale), u(scale), u(scale), u(4.0), u(4.0), u(4.0));
+                ba.add_keyframe(Se3::exp(&xi), k == 0 && u(1.0) > 0.0).unwrap();
+            }
+            for _ in 0..n_pts {
+                ba.add_point(Vector3::new(u(scale), u(scale), u(scale))).unwrap();
+            }
+            for k in 0..n_kf {
+                for j in 0..n_pts {
+                    let m = if u(1.0) > 0.0 {
+                        Measurement::Stereo { u_l: u(scale * 1e3), v: u(scale * 1e3), u_r: u(scale * 1e3) }
+                    } else {
+                        Measurement::Mono { u: u(1e3), v: u(1e3) }
+                    };
+                    let mut o = WindowObservation::new(k as u16, j as u32, m, (j % 8) as u8, u(1.0).abs());
+                    if u(1.0) > 0.8 {
+                        o.inv_sigma2 = 0.0;
+                    }
+                    ba.add_observation(o).unwrap();
+                }
+            }
+            let cfg = if u(1.0) > 0.0 { WindowConfig::default() } else { WindowConfig::converge(20) };
+            if let Ok(stats) = ba.solve(&c, &cfg) {
+                proptest::prop_assert!(stats.iterations <= 20);
+                for k in ba.keyframes() {
+                    proptest::prop_assert!(k.cam_from_world.is_finite());
+                }
+                for p in ba.points() {
+                    proptest::prop_assert!(p.iter().all(|x| x.is_finite()));
+                }
+            }
+        }
+    }
+
+    /// A firmware can hold the preset's solver in a `static`.
+    static STATIC_BA: crate::preset::qvga::WindowBa = crate::preset::qvga::WindowBa::new_const();
+
+    #[test]
+    fn const_constructor_is_empty() {
+        assert!(STATIC_BA.keyframes().is_empty() && STATIC_BA.observations().is_empty());
+        let a: Box<WindowBa<f64, 3, 5, 7>> = Box::new(WindowBa::<f64, 3, 5, 7>::new_const());
+        let b: Box<WindowBa<f64, 3, 5, 7>> = Box::default();
+        assert_eq!(a.s, b.s);
+        assert_eq!(a.point_backup, b.point_backup);
     }
 
     #[test]
