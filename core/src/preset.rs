@@ -236,9 +236,14 @@ macro_rules! define_preset {
 
 define_preset!(
     /// 320×240 on a Cortex-M7 with 1 MiB of SRAM.
+    ///
+    /// Capacities were cut (350 features, 650 map points) so the full tracker state — both
+    /// pyramids, ORB, stereo, the 132 KiB CNN arena, map, window and window BA — fits beside the
+    /// 64 KiB stack. The CNN arena and the ORB scratch are never live at the same time; sharing
+    /// one region between them (planned) frees ~120 KiB for the DESIGN's ~500 features.
     qvga, "qvga",
-    width: 320, height: 240, features: 400, window: 4,
-    map_points: 800, arena: QVGA_ARENA_BYTES, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
+    width: 320, height: 240, features: 350, window: 4,
+    map_points: 650, arena: QVGA_ARENA_BYTES, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
 );
 define_preset!(
     /// 640×480 (EuRoC-class cameras) on a Cortex-A board.
