@@ -7,14 +7,83 @@
 //! vectorise. Accumulation wraps like the reference (`i32` modular sums are order-independent),
 //! so results are bit-identical; the tests in `cnn::tests` check it on random tensors.
 //!
-//! Layers wider than [`MAX_FAST_CHANNELS`] fall back to the reference kernels.
+//! Per-channel biases and multipliers are decoded once per op, and output channels are computed
+//! four at a time (one pass over the centred input per block of four weight rows).
+//! Layers wider than [`MAX_FAST_CHANNELS`] (input or output) fall back to the reference kernels.
 
 use super::ops::{self, w8, Activation, KernelError, Layer, Shape};
-use super::quant;
+use super::quant::{self, Multiplier};
 
 /// Widest layer (input channels of a conv/pointwise, channels of a depthwise) the fast kernels
 /// take; its stack buffers are `9 · MAX_FAST_CHANNELS` `i16` (2.3 KiB) and as many `i32`.
 pub const MAX_FAST_CHANNELS: usize = 128;
+
+/// Bias and multiplier of every output channel, decoded once per op (not once per output).
+struct Decoded {
+    bias: [i32; MAX_FAST_CHANNELS],
+    mult: [Multiplier; MAX_FAST_CHANNELS],
+}
+
+impl Decoded {
+    /// `None` when the layer has more than [`MAX_FAST_CHANNELS`] output channels.
+    fn new(layer: &Layer<'_>) -> Option<Self> {
+        let n = layer.channels.len();
+        if n > MAX_FAST_CHANNELS {
+            return None;
+        }
+        let mut d = Self {
+            bias: [0; MAX_FAST_CHANNELS],
+            mult: [Multiplier {
+                mantissa: quant::MIN_MANTISSA,
+                shift: 0,
+            }; MAX_FAST_CHANNELS],
+        };
+        for c in 0..n {
+            (d.bias[c], d.mult[c]) = layer.channels.get(c);
+        }
+        Some(d)
+    }
+}
+
+/// Four dot products of `x` with four weight rows (each as long as `x`).
+#[inline(always)]
+fn dot4(w0: &[u8], w1: &[u8], w2: &[u8], w3: &[u8], x: &[i16]) -> [i32; 4] {
+    let mut a = [0i32; 4];
+    for ((((&xv, &p0), &p1), &p2), &p3) in x.iter().zip(w0).zip(w1).zip(w2).zip(w3) {
+        let xv = i32::from(xv);
+        a[0] = a[0].wrapping_add(w8(p0) * xv);
+        a[1] = a[1].wrapping_add(w8(p1) * xv);
+        a[2] = a[2].wrapping_add(w8(p2) * xv);
+        a[3] = a[3].wrapping_add(w8(p3) * xv);
+    }
+    a
+}
+
+/// All output channels of one pixel: `out[co] = requant(bias[co] + w[co] · x)`, in blocks of
+/// four channels (one pass over `x` per block).
+#[inline(always)]
+fn project(weights: &[u8], x: &[i16], d: &Decoded, q: &ops::OutQuant, out: &mut [i8]) {
+    let k = x.len();
+    let cout = out.len();
+    let mut co = 0;
+    while co + 4 <= cout {
+        let w = &weights[co * k..(co + 4) * k];
+        let (w0, rest) = w.split_at(k);
+        let (w1, rest) = rest.split_at(k);
+        let (w2, w3) = rest.split_at(k);
+        let a = dot4(w0, w1, w2, w3, x);
+        for j in 0..4 {
+            let acc = d.bias[co + j].wrapping_add(a[j]);
+            out[co + j] = quant::to_i8(acc, d.mult[co + j], q.zero_point, q.lo, q.hi);
+        }
+        co += 4;
+    }
+    while co < cout {
+        let acc = d.bias[co].wrapping_add(dot(&weights[co * k..(co + 1) * k], x));
+        out[co] = quant::to_i8(acc, d.mult[co], q.zero_point, q.lo, q.hi);
+        co += 1;
+    }
+}
 
 #[inline(always)]
 fn dot(w: &[u8], x: &[i16]) -> i32 {
@@ -34,9 +103,9 @@ fn conv3x3_impl<T: Activation>(
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
     let cin = s.c;
-    if cin > MAX_FAST_CHANNELS {
+    let Some(d) = Decoded::new(layer).filter(|_| cin <= MAX_FAST_CHANNELS) else {
         return ops::conv3x3(src, row_stride, s, out, cout, layer);
-    }
+    };
     let wlen = cout.checked_mul(9 * cin).ok_or(KernelError)?;
     let os = ops::check_3x3(src, row_stride, s, out, cout, wlen, layer)?;
     let k = 9 * cin;
@@ -62,11 +131,7 @@ fn conv3x3_impl<T: Activation>(
                 }
             }
             let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
-            for (co, y) in o.iter_mut().enumerate() {
-                let (bias, m) = layer.channels.get(co);
-                let acc = bias.wrapping_add(dot(&layer.weights[co * k..(co + 1) * k], patch));
-                *y = quant::to_i8(acc, m, layer.out.zero_point, layer.out.lo, layer.out.hi);
-            }
+            project(layer.weights, patch, &d, &layer.out, o);
         }
     }
     Ok(os)
@@ -104,15 +169,12 @@ pub fn depthwise3x3(
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
     let c = s.c;
-    if c > MAX_FAST_CHANNELS {
+    let Some(d) = Decoded::new(layer).filter(|_| c <= MAX_FAST_CHANNELS) else {
         return ops::depthwise3x3(src, s, out, layer);
-    }
+    };
     let wlen = c.checked_mul(9).ok_or(KernelError)?;
     let os = ops::check_3x3(src, s.w * c, s, out, c, wlen, layer)?;
-    let mut bias = [0i32; MAX_FAST_CHANNELS];
-    for (ch, b) in bias[..c].iter_mut().enumerate() {
-        *b = layer.channels.get(ch).0;
-    }
+    let bias = &d.bias;
     let mut acc = [0i32; MAX_FAST_CHANNELS];
     let acc = &mut acc[..c];
     let zp = layer.in_zp;
@@ -138,8 +200,7 @@ pub fn depthwise3x3(
                 }
             }
             let o = &mut out[(oy * os.w + ox) * c..(oy * os.w + ox + 1) * c];
-            for (ch, (y, &a)) in o.iter_mut().zip(acc.iter()).enumerate() {
-                let (_, m) = layer.channels.get(ch);
+            for ((y, &a), &m) in o.iter_mut().zip(acc.iter()).zip(&d.mult[..c]) {
                 *y = quant::to_i8(a, m, layer.out.zero_point, layer.out.lo, layer.out.hi);
             }
         }
@@ -156,9 +217,9 @@ pub fn pointwise(
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
     let cin = s.c;
-    if cin > MAX_FAST_CHANNELS {
+    let Some(d) = Decoded::new(layer).filter(|_| cin <= MAX_FAST_CHANNELS) else {
         return ops::pointwise(src, s, out, cout, layer);
-    }
+    };
     let os = Shape::new(s.h, s.w, cout);
     let n_in = s.len().ok_or(KernelError)?;
     let n_out = os.len().ok_or(KernelError)?;
@@ -182,11 +243,7 @@ pub fn pointwise(
         for (d, &v) in x.iter_mut().zip(px) {
             *d = (i32::from(v) - zp) as i16;
         }
-        for (co, y) in o.iter_mut().enumerate() {
-            let (bias, m) = layer.channels.get(co);
-            let acc = bias.wrapping_add(dot(&layer.weights[co * cin..(co + 1) * cin], x));
-            *y = quant::to_i8(acc, m, layer.out.zero_point, layer.out.lo, layer.out.hi);
-        }
+        project(layer.weights, x, &d, &layer.out, o);
     }
     Ok(os)
 }

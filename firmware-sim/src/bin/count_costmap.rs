@@ -46,7 +46,7 @@ fn SysTick() {
     WRAPS.fetch_add(1, Ordering::Relaxed);
 }
 
-/// SysTick ticks since `start` (wraps included).
+/// SysTick ticks since the counter was started (wraps included).
 fn ticks() -> u64 {
     loop {
         let w0 = WRAPS.load(Ordering::Relaxed);
@@ -90,6 +90,10 @@ fn main() -> ! {
     p.SYST.clear_current();
     p.SYST.enable_interrupt();
     p.SYST.enable_counter();
+    // Let the counter load its reload value (it starts from the cleared 0), then start counting
+    // wraps from zero.
+    while SYST::get_current() == 0 {}
+    WRAPS.store(0, Ordering::Relaxed);
 
     let (t0, c0) = (ticks(), DWT::cycle_count());
     calibration_loop(CAL_ITERS);
@@ -102,8 +106,8 @@ fn main() -> ! {
         Ok(None) => fail("costmap skipped"),
         Err(_) => fail("costmap failed"),
     };
-    let cal_ticks = t1 - t0;
-    let cm_ticks = t2 - t1;
+    let cal_ticks = t1.wrapping_sub(t0);
+    let cm_ticks = t2.wrapping_sub(t1);
     hprintln!("digest.costmap = {:#018x}", d.digest);
     hprintln!("costmap.macs = {}", d.macs);
     hprintln!("calibration.instructions = {}", 2 * u64::from(CAL_ITERS));
