@@ -178,8 +178,53 @@ pub fn depthwise3x3(
     let mut acc = [0i32; MAX_FAST_CHANNELS];
     let acc = &mut acc[..c];
     let zp = layer.in_zp;
+    // Interior pixels (all nine taps inside) fold the zero point into the bias:
+    // bias − zp·Σw + Σ w·x equals the reference's bias + Σ w·(x − zp) in wrapping i32.
+    let mut folded = [0i32; MAX_FAST_CHANNELS];
+    for (ch, f) in folded[..c].iter_mut().enumerate() {
+        let sw = (0..9).fold(0i32, |t, k| t.wrapping_add(w8(layer.weights[k * c + ch])));
+        *f = bias[ch].wrapping_sub(zp.wrapping_mul(sw));
+    }
+    let st = layer.stride;
+    let row = s.w * c;
     for oy in 0..os.h {
+        let y_inside = oy * st >= 1 && oy * st + 1 < s.h;
         for ox in 0..os.w {
+            if y_inside && ox * st >= 1 && ox * st + 1 < s.w {
+                let b0 = (oy * st - 1) * row + (ox * st - 1) * c;
+                let r0 = &src[b0..b0 + 3 * c];
+                let r1 = &src[b0 + row..b0 + row + 3 * c];
+                let r2 = &src[b0 + 2 * row..b0 + 2 * row + 3 * c];
+                let (x0, x1, x2) = (&r0[..c], &r0[c..2 * c], &r0[2 * c..]);
+                let (x3, x4, x5) = (&r1[..c], &r1[c..2 * c], &r1[2 * c..]);
+                let (x6, x7, x8) = (&r2[..c], &r2[c..2 * c], &r2[2 * c..]);
+                let w = &layer.weights[..9 * c];
+                let (w0, w1, w2) = (&w[..c], &w[c..2 * c], &w[2 * c..3 * c]);
+                let (w3, w4, w5) = (&w[3 * c..4 * c], &w[4 * c..5 * c], &w[5 * c..6 * c]);
+                let (w6, w7, w8_) = (&w[6 * c..7 * c], &w[7 * c..8 * c], &w[8 * c..9 * c]);
+                let o = &mut out[(oy * os.w + ox) * c..(oy * os.w + ox + 1) * c];
+                for ch in 0..c {
+                    let t = |x: &[i8], w: &[u8]| i32::from(x[ch]) * w8(w[ch]);
+                    let a = folded[ch]
+                        .wrapping_add(t(x0, w0))
+                        .wrapping_add(t(x1, w1))
+                        .wrapping_add(t(x2, w2))
+                        .wrapping_add(t(x3, w3))
+                        .wrapping_add(t(x4, w4))
+                        .wrapping_add(t(x5, w5))
+                        .wrapping_add(t(x6, w6))
+                        .wrapping_add(t(x7, w7))
+                        .wrapping_add(t(x8, w8_));
+                    o[ch] = quant::to_i8(
+                        a,
+                        d.mult[ch],
+                        layer.out.zero_point,
+                        layer.out.lo,
+                        layer.out.hi,
+                    );
+                }
+                continue;
+            }
             acc.copy_from_slice(&bias[..c]);
             for ky in 0..3 {
                 let iy = (oy * layer.stride + ky) as isize - 1;

@@ -74,18 +74,35 @@ impl Multiplier {
 }
 
 /// `round(x · m · 2^(shift − 31))`, half away from zero, saturated to `i32`.
+///
+/// Computed on the magnitude: with `k = ⌊|x·m| / 2^(r−1)⌋`, `⌊(|x·m| + 2^(r−1)) / 2^r⌋ =
+/// ⌊(k + 1) / 2⌋` (the remainder below `2^(r−1)` never carries), which needs no 64-bit
+/// addition; for `r − 1 ≥ 32` (multipliers below 2⁻¹, all of a quantised network's) `k` is a
+/// 32-bit shift of the product's high word. The `tests` check it equals the direct formula.
 #[inline(always)]
 pub fn requantize(x: i32, m: Multiplier) -> i32 {
     let p = i64::from(x) * i64::from(m.mantissa);
-    // r in [1, 62] for shift in [-31, 30].
-    let r = (31 - i32::from(m.shift)) as u32;
-    let half = 1i64 << (r - 1);
-    let q = if p >= 0 {
-        (p + half) >> r
+    let neg = p < 0;
+    let a = p.unsigned_abs();
+    // s = r − 1 in [0, 61] for shift in [-31, 30].
+    let s = (30 - i32::from(m.shift)) as u32;
+    let q = if s >= 32 {
+        // |p| < 2^62, so k < 2^30 and no saturation can occur.
+        let k = ((a >> 32) as u32) >> (s - 32);
+        let q = (k + 1) >> 1;
+        return if neg { -(q as i32) } else { q as i32 };
     } else {
-        -((-p + half) >> r)
+        ((a >> s) + 1) >> 1
     };
-    q.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
+    if neg {
+        if q >= 1 << 31 {
+            i32::MIN
+        } else {
+            -(q as i32)
+        }
+    } else {
+        q.min(i32::MAX as u64) as i32
+    }
 }
 
 /// Requantises an accumulator to an int8 activation: `clamp(requantize(acc) + zp, lo, hi)`.
@@ -135,7 +152,51 @@ mod tests {
         assert_eq!(requantize(i32::MIN, big), i32::MIN);
     }
 
+    /// The defining formula, on `i64`.
+    fn requantize_direct(x: i32, m: Multiplier) -> i32 {
+        let p = i64::from(x) * i64::from(m.mantissa);
+        let r = (31 - i32::from(m.shift)) as u32;
+        let half = 1i64 << (r - 1);
+        let q = if p >= 0 {
+            (p + half) >> r
+        } else {
+            -((-p + half) >> r)
+        };
+        q.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
+    }
+
+    #[test]
+    fn fast_path_equals_formula_at_the_edges() {
+        for shift in MIN_SHIFT..=MAX_SHIFT {
+            for mantissa in [MIN_MANTISSA, MIN_MANTISSA + 1, i32::MAX - 1, i32::MAX] {
+                let m = Multiplier::new(mantissa, shift).unwrap();
+                for x in [
+                    0,
+                    1,
+                    -1,
+                    2,
+                    -2,
+                    3,
+                    -3,
+                    1 << 20,
+                    -(1 << 20),
+                    i32::MAX,
+                    i32::MIN,
+                    i32::MIN + 1,
+                ] {
+                    assert_eq!(requantize(x, m), requantize_direct(x, m), "x={x} m={m:?}");
+                }
+            }
+        }
+    }
+
     proptest! {
+        #[test]
+        fn fast_path_equals_formula(x in any::<i32>(), mantissa in MIN_MANTISSA..=i32::MAX, shift in MIN_SHIFT..=MAX_SHIFT) {
+            let m = Multiplier::new(mantissa, shift).unwrap();
+            prop_assert_eq!(requantize(x, m), requantize_direct(x, m));
+        }
+
         #[test]
         fn requantize_is_nearest(x in -(1i32 << 24)..(1i32 << 24), m in 1e-6f64..4.0) {
             let q = Multiplier::from_f64(m).unwrap();

@@ -101,6 +101,9 @@ fn main() -> ! {
     let r = workload::costmap(&img, ws);
     let (t2, c2) = (ticks(), DWT::cycle_count());
 
+    // Per-kernel counts on the stride-8 block's shapes (40×30 cells): where the time goes.
+    let kernel_ticks = kernels(ws);
+
     let d = match r {
         Ok(Some(d)) => d,
         Ok(None) => fail("costmap skipped"),
@@ -113,10 +116,18 @@ fn main() -> ! {
     hprintln!("calibration.instructions = {}", 2 * u64::from(CAL_ITERS));
     hprintln!("calibration.systick_ticks = {}", cal_ticks);
     hprintln!("costmap.systick_ticks = {}", cm_ticks);
-    if cal_ticks > 0 {
-        // instructions = ticks × (calibration instructions / calibration ticks)
-        let insns = cm_ticks * 2 * u64::from(CAL_ITERS) / cal_ticks;
+    // instructions = ticks × (calibration instructions / calibration ticks)
+    if let Some(insns) = (cm_ticks * 2 * u64::from(CAL_ITERS)).checked_div(cal_ticks) {
         hprintln!("costmap.instructions_estimate = {}", insns);
+    }
+    for (name, macs, t) in kernel_ticks {
+        let insns = t * 2 * u64::from(CAL_ITERS) / cal_ticks.max(1);
+        hprintln!(
+            "kernel.{}: macs = {}, instructions_estimate = {}",
+            name,
+            macs,
+            insns
+        );
     }
     hprintln!("dwt.calibration_cycles = {}", c1.wrapping_sub(c0));
     hprintln!("dwt.costmap_cycles = {}", c2.wrapping_sub(c1));
@@ -124,6 +135,46 @@ fn main() -> ! {
     debug::exit(debug::EXIT_SUCCESS);
     #[allow(clippy::empty_loop)]
     loop {}
+}
+
+/// Runs the fast pointwise (48→16, 16→48) and depthwise (48 ch) kernels once each on the
+/// block's shapes with synthetic weights, in the workspace arena; returns (name, MACs, ticks).
+fn kernels(ws: &mut Workspace) -> [(&'static str, u64, u64); 3] {
+    use ivslam_core::cnn::fast;
+    use ivslam_core::cnn::ops::{Channels, Layer, OutQuant, Shape};
+    static WEIGHTS: [u8; 48 * 16] = [3; 48 * 16];
+    static mut CHANNELS: [u8; 48 * 9] = [0; 48 * 9];
+    // SAFETY: single-threaded, only reference.
+    let ch = unsafe { &mut *addr_of_mut!(CHANNELS) };
+    for c in ch.chunks_exact_mut(9) {
+        c[4..8].copy_from_slice(&(1i32 << 30).to_le_bytes());
+        c[8] = (-8i8) as u8;
+    }
+    let (a, b) = ws.arena.split_at_mut(1200 * 48);
+    let out = OutQuant {
+        zero_point: -3,
+        lo: -128,
+        hi: 127,
+    };
+    let layer = |w: &'static [u8], n: usize| Layer {
+        weights: w,
+        channels: Channels::new(&ch[..n * 9], n).unwrap_or_else(|| fail("channels")),
+        in_zp: 5,
+        out,
+        stride: 1,
+    };
+    let t0 = ticks();
+    let _ = fast::pointwise(a, Shape::new(30, 40, 48), b, 16, &layer(&WEIGHTS, 16));
+    let t1 = ticks();
+    let _ = fast::pointwise(b, Shape::new(30, 40, 16), a, 48, &layer(&WEIGHTS, 48));
+    let t2 = ticks();
+    let _ = fast::depthwise3x3(a, Shape::new(30, 40, 48), b, &layer(&WEIGHTS[..432], 48));
+    let t3 = ticks();
+    [
+        ("pointwise_48_16", 1200 * 48 * 16, t1 - t0),
+        ("pointwise_16_48", 1200 * 48 * 16, t2 - t1),
+        ("depthwise_48", 1200 * 48 * 9, t3 - t2),
+    ]
 }
 
 fn fail(msg: &str) -> ! {
