@@ -45,6 +45,18 @@ impl Decoded {
     }
 }
 
+/// Two dot products of `x` with two weight rows (each as long as `x`).
+#[inline(always)]
+fn dot2(w0: &[u8], w1: &[u8], x: &[i16]) -> [i32; 2] {
+    let mut a = [0i32; 2];
+    for ((&xv, &p0), &p1) in x.iter().zip(w0).zip(w1) {
+        let xv = i32::from(xv);
+        a[0] = a[0].wrapping_add(w8(p0) * xv);
+        a[1] = a[1].wrapping_add(w8(p1) * xv);
+    }
+    a
+}
+
 /// Four dot products of `x` with four weight rows (each as long as `x`).
 #[inline(always)]
 fn dot4(w0: &[u8], w1: &[u8], w2: &[u8], w3: &[u8], x: &[i16]) -> [i32; 4] {
@@ -59,24 +71,40 @@ fn dot4(w0: &[u8], w1: &[u8], w2: &[u8], w3: &[u8], x: &[i16]) -> [i32; 4] {
     a
 }
 
+/// Output channels per block in [`project`]: 2 on 32-bit ARM (register pressure of 4 blocks
+/// spills on the Cortex-M7), 4 elsewhere.
+const BLOCK: usize = if cfg!(target_arch = "arm") { 2 } else { 4 };
+
 /// All output channels of one pixel: `out[co] = requant(bias[co] + w[co] · x)`, in blocks of
 /// four channels (one pass over `x` per block).
 #[inline(always)]
-fn project(weights: &[u8], x: &[i16], d: &Decoded, q: &ops::OutQuant, out: &mut [i8]) {
+fn project<const B: usize>(
+    weights: &[u8],
+    x: &[i16],
+    d: &Decoded,
+    q: &ops::OutQuant,
+    out: &mut [i8],
+) {
     let k = x.len();
     let cout = out.len();
     let mut co = 0;
-    while co + 4 <= cout {
-        let w = &weights[co * k..(co + 4) * k];
-        let (w0, rest) = w.split_at(k);
-        let (w1, rest) = rest.split_at(k);
-        let (w2, w3) = rest.split_at(k);
-        let a = dot4(w0, w1, w2, w3, x);
-        for j in 0..4 {
+    while co + B <= cout {
+        let w = &weights[co * k..(co + B) * k];
+        let a = if B == 4 {
+            let (w0, rest) = w.split_at(k);
+            let (w1, rest) = rest.split_at(k);
+            let (w2, w3) = rest.split_at(k);
+            dot4(w0, w1, w2, w3, x)
+        } else {
+            let (w0, w1) = w.split_at(k);
+            let [a0, a1] = dot2(w0, w1, x);
+            [a0, a1, 0, 0]
+        };
+        for j in 0..B {
             let acc = d.bias[co + j].wrapping_add(a[j]);
             out[co + j] = quant::to_i8(acc, d.mult[co + j], q.zero_point, q.lo, q.hi);
         }
-        co += 4;
+        co += B;
     }
     while co < cout {
         let acc = d.bias[co].wrapping_add(dot(&weights[co * k..(co + 1) * k], x));
@@ -131,7 +159,7 @@ fn conv3x3_impl<T: Activation>(
                 }
             }
             let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
-            project(layer.weights, patch, &d, &layer.out, o);
+            project::<BLOCK>(layer.weights, patch, &d, &layer.out, o);
         }
     }
     Ok(os)
@@ -288,7 +316,50 @@ pub fn pointwise(
         for (d, &v) in x.iter_mut().zip(px) {
             *d = (i32::from(v) - zp) as i16;
         }
-        project(layer.weights, x, &d, &layer.out, o);
+        project::<BLOCK>(layer.weights, x, &d, &layer.out, o);
     }
     Ok(os)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use std::vec::Vec;
+
+    /// Both channel blockings (2 on ARM, 4 elsewhere) give the same bytes.
+    #[test]
+    fn project_blocks_agree() {
+        let mut rng = Rng::new(9);
+        for (k, cout) in [(16usize, 48usize), (48, 16), (9, 5), (72, 1), (3, 7)] {
+            let w: Vec<u8> = (0..k * cout).map(|_| rng.next_u32() as u8).collect();
+            let x: Vec<i16> = (0..k)
+                .map(|_| (rng.below(511) as i32 - 255) as i16)
+                .collect();
+            let mut ch = Vec::new();
+            for _ in 0..cout {
+                let b = rng.below(4001) as i32 - 2000;
+                ch.extend_from_slice(&b.to_le_bytes());
+                ch.extend_from_slice(&((1i32 << 30) + rng.below(1 << 29) as i32).to_le_bytes());
+                ch.push((-(rng.below(12) as i8) - 6) as u8);
+            }
+            let layer = Layer {
+                weights: &w,
+                channels: super::super::ops::Channels::new(&ch, cout).unwrap(),
+                in_zp: 0,
+                out: ops::OutQuant {
+                    zero_point: 3,
+                    lo: -100,
+                    hi: 120,
+                },
+                stride: 1,
+            };
+            let d = Decoded::new(&layer).unwrap();
+            let (mut a, mut b) = (std::vec![0i8; cout], std::vec![0i8; cout]);
+            project::<2>(&w, &x, &d, &layer.out, &mut a);
+            project::<4>(&w, &x, &d, &layer.out, &mut b);
+            assert_eq!(a, b);
+            assert!(a.iter().any(|&v| v != a[0]) || cout == 1);
+        }
+    }
 }

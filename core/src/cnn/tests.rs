@@ -263,6 +263,10 @@ fn small_net_runs_fast_equals_reference() {
     assert_eq!(a, b);
     // Not degenerate: the grid varies.
     assert!(a.iter().max() != a.iter().min(), "{a:?}");
+    // The grid is a costmap: sampled bilinearly at keypoints, exact at cell centres.
+    let view = crate::costmap::CostmapView::new(&a, 5, 3, 8).unwrap();
+    assert_eq!(view.sample(8.0 + 3.5, 3.5), a[1]);
+    assert_eq!(view.sample(16.0 + 3.5, 8.0 + 3.5), a[5 + 2]);
 }
 
 #[test]
