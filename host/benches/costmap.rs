@@ -4,10 +4,11 @@
 //! Criterion measures both; afterwards the same process times both again (interleaved, median of
 //! [`RATIO_RUNS`]) and prints the speed ratio.
 
-use criterion::{black_box, Criterion};
+use criterion::Criterion;
 use ivslam_core::cnn::{Config, Kernels, Model};
 use ivslam_core::image::ImageView;
 use ivslam_host::model::{self, float::FloatModel, graph};
+use std::hint::black_box;
 use std::time::Instant;
 
 /// Runs per side for the printed ratio.
