@@ -630,7 +630,7 @@ impl Graph {
                         };
                         match (bound(1, "min")?, bound(2, "max")?) {
                             (Some(lo), Some(hi)) if lo == 0.0 && hi == 6.0 => Act::Relu6,
-                            (Some(lo), None) if lo == 0.0 => Act::Relu,
+                            (Some(0.0), None) => Act::Relu,
                             (lo, hi) => bail!(what(format!(
                                 "Clip({lo:?}, {hi:?}) is not supported; only Clip(0, 6) (ReLU6)"
                             ))),
@@ -749,7 +749,7 @@ pub fn floats(t: &pb::TensorProto) -> Result<Vec<f32>> {
     let n: i64 = t.dims.iter().product();
     let v: Vec<f32> = if !t.raw_data.is_empty() {
         ensure!(
-            t.raw_data.len() % 4 == 0,
+            t.raw_data.len().is_multiple_of(4),
             "initializer '{}' raw data is not f32",
             t.name
         );

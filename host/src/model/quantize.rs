@@ -100,14 +100,14 @@ pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Vec<u8>> {
         n + 1
     ];
     // Every tensor but the head's output (the costmap itself, not quantised).
-    for t in 1..n {
+    for (t, qt) in q.iter_mut().enumerate().take(n).skip(1) {
         let (lo, hi) = ranges.minmax[t];
         ensure!(
             lo.is_finite() && hi.is_finite(),
             "tensor '{}' was never observed during calibration",
             g.names[t]
         );
-        q[t] = qparams(lo, hi);
+        *qt = qparams(lo, hi);
     }
     let mut ops = Vec::new();
     for (i, node) in g.nodes.iter().enumerate() {
