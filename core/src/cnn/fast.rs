@@ -142,7 +142,22 @@ fn conv3x3_impl<T: Activation>(
     let zp = layer.in_zp;
     for oy in 0..os.h {
         for ox in 0..os.w {
-            // Gather the centred 3×3×cin patch; padding stays 0.
+            // Interior: the patch is three contiguous row segments of 3·cin values.
+            let st = layer.stride;
+            if oy * st >= 1 && oy * st + 1 < s.h && ox * st >= 1 && ox * st + 1 < s.w {
+                let b = (oy * st - 1) * row_stride + (ox * st - 1) * cin;
+                for ky in 0..3 {
+                    let seg = &src[b + ky * row_stride..b + ky * row_stride + 3 * cin];
+                    let dst = &mut patch[ky * 3 * cin..(ky + 1) * 3 * cin];
+                    for (d, &v) in dst.iter_mut().zip(seg) {
+                        *d = (v.v() - zp) as i16;
+                    }
+                }
+                let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
+                project::<BLOCK>(layer.weights, patch, &d, &layer.out, o);
+                continue;
+            }
+            // Border: gather the centred 3×3×cin patch tap by tap; padding stays 0.
             for ky in 0..3 {
                 let iy = (oy * layer.stride + ky) as isize - 1;
                 for kx in 0..3 {

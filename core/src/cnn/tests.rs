@@ -372,6 +372,34 @@ fn add_rescales_both_inputs() {
     assert_eq!(o, [20, 0, -50, 127]);
 }
 
+#[test]
+fn image_stem_fast_equals_reference() {
+    let mut rng = Rng::new(77);
+    for (h, w, stride, cout) in [
+        (24usize, 40usize, 2u8, 4usize),
+        (9, 7, 1, 3),
+        (5, 6, 2, 8),
+        (1, 1, 2, 4),
+    ] {
+        let stride_px = w + 5;
+        let img = rand_bytes(&mut rng, h * stride_px);
+        let spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, cout, stride, 0);
+        let layer = Layer {
+            weights: &spec.weights,
+            channels: Channels::new(&spec.channels, cout).unwrap(),
+            in_zp: 0,
+            out: spec.out,
+            stride: usize::from(stride),
+        };
+        let shape = Shape::new(h, w, 1);
+        let n = shape.strided(usize::from(stride), cout).len().unwrap();
+        let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+        ops::conv3x3(&img, stride_px, shape, &mut a, cout, &layer).unwrap();
+        fast::conv3x3_image(&img, stride_px, shape, &mut b, cout, &layer).unwrap();
+        assert_eq!(a, b, "{h}x{w} s{stride}");
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
