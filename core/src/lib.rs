@@ -23,7 +23,10 @@
 //!    the AArch64 probe and the x86 tests.
 //!
 //! Stages of the frame pipeline (ORB extraction, stereo matching, costmap inference, tracking,
-//! bundle adjustment) are added on top of these, each as its own module.
+//! bundle adjustment) are added on top of these, each as its own module:
+//!
+//! - [`cnn`]: the introspection function, an int8 CNN from a checked `.ivq` blob to the `u8`
+//!   costmap grid that [`costmap::CostmapView`] samples (fixed arena, integer-only inference).
 
 #![no_std]
 #![forbid(unsafe_code)]
