@@ -7,14 +7,111 @@
 //! vectorise. Accumulation wraps like the reference (`i32` modular sums are order-independent),
 //! so results are bit-identical; the tests in `cnn::tests` check it on random tensors.
 //!
-//! Layers wider than [`MAX_FAST_CHANNELS`] fall back to the reference kernels.
+//! Per-channel biases and multipliers are decoded once per op, and output channels are computed
+//! four at a time (one pass over the centred input per block of four weight rows).
+//! Layers wider than [`MAX_FAST_CHANNELS`] (input or output) fall back to the reference kernels.
 
 use super::ops::{self, w8, Activation, KernelError, Layer, Shape};
-use super::quant;
+use super::quant::{self, Multiplier};
 
 /// Widest layer (input channels of a conv/pointwise, channels of a depthwise) the fast kernels
 /// take; its stack buffers are `9 · MAX_FAST_CHANNELS` `i16` (2.3 KiB) and as many `i32`.
 pub const MAX_FAST_CHANNELS: usize = 128;
+
+/// Bias and multiplier of every output channel, decoded once per op (not once per output).
+struct Decoded {
+    bias: [i32; MAX_FAST_CHANNELS],
+    mult: [Multiplier; MAX_FAST_CHANNELS],
+}
+
+impl Decoded {
+    /// `None` when the layer has more than [`MAX_FAST_CHANNELS`] output channels.
+    fn new(layer: &Layer<'_>) -> Option<Self> {
+        let n = layer.channels.len();
+        if n > MAX_FAST_CHANNELS {
+            return None;
+        }
+        let mut d = Self {
+            bias: [0; MAX_FAST_CHANNELS],
+            mult: [Multiplier {
+                mantissa: quant::MIN_MANTISSA,
+                shift: 0,
+            }; MAX_FAST_CHANNELS],
+        };
+        for c in 0..n {
+            (d.bias[c], d.mult[c]) = layer.channels.get(c);
+        }
+        Some(d)
+    }
+}
+
+/// Two dot products of `x` with two weight rows (each as long as `x`).
+#[inline(always)]
+fn dot2(w0: &[u8], w1: &[u8], x: &[i16]) -> [i32; 2] {
+    let mut a = [0i32; 2];
+    for ((&xv, &p0), &p1) in x.iter().zip(w0).zip(w1) {
+        let xv = i32::from(xv);
+        a[0] = a[0].wrapping_add(w8(p0) * xv);
+        a[1] = a[1].wrapping_add(w8(p1) * xv);
+    }
+    a
+}
+
+/// Four dot products of `x` with four weight rows (each as long as `x`).
+#[inline(always)]
+fn dot4(w0: &[u8], w1: &[u8], w2: &[u8], w3: &[u8], x: &[i16]) -> [i32; 4] {
+    let mut a = [0i32; 4];
+    for ((((&xv, &p0), &p1), &p2), &p3) in x.iter().zip(w0).zip(w1).zip(w2).zip(w3) {
+        let xv = i32::from(xv);
+        a[0] = a[0].wrapping_add(w8(p0) * xv);
+        a[1] = a[1].wrapping_add(w8(p1) * xv);
+        a[2] = a[2].wrapping_add(w8(p2) * xv);
+        a[3] = a[3].wrapping_add(w8(p3) * xv);
+    }
+    a
+}
+
+/// Output channels per block in [`project`]: 2 on 32-bit ARM (register pressure of 4 blocks
+/// spills on the Cortex-M7), 4 elsewhere.
+const BLOCK: usize = if cfg!(target_arch = "arm") { 2 } else { 4 };
+
+/// All output channels of one pixel: `out[co] = requant(bias[co] + w[co] · x)`, in blocks of
+/// four channels (one pass over `x` per block).
+#[inline(always)]
+fn project<const B: usize>(
+    weights: &[u8],
+    x: &[i16],
+    d: &Decoded,
+    q: &ops::OutQuant,
+    out: &mut [i8],
+) {
+    let k = x.len();
+    let cout = out.len();
+    let mut co = 0;
+    while co + B <= cout {
+        let w = &weights[co * k..(co + B) * k];
+        let a = if B == 4 {
+            let (w0, rest) = w.split_at(k);
+            let (w1, rest) = rest.split_at(k);
+            let (w2, w3) = rest.split_at(k);
+            dot4(w0, w1, w2, w3, x)
+        } else {
+            let (w0, w1) = w.split_at(k);
+            let [a0, a1] = dot2(w0, w1, x);
+            [a0, a1, 0, 0]
+        };
+        for j in 0..B {
+            let acc = d.bias[co + j].wrapping_add(a[j]);
+            out[co + j] = quant::to_i8(acc, d.mult[co + j], q.zero_point, q.lo, q.hi);
+        }
+        co += B;
+    }
+    while co < cout {
+        let acc = d.bias[co].wrapping_add(dot(&weights[co * k..(co + 1) * k], x));
+        out[co] = quant::to_i8(acc, d.mult[co], q.zero_point, q.lo, q.hi);
+        co += 1;
+    }
+}
 
 #[inline(always)]
 fn dot(w: &[u8], x: &[i16]) -> i32 {
@@ -34,9 +131,9 @@ fn conv3x3_impl<T: Activation>(
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
     let cin = s.c;
-    if cin > MAX_FAST_CHANNELS {
+    let Some(d) = Decoded::new(layer).filter(|_| cin <= MAX_FAST_CHANNELS) else {
         return ops::conv3x3(src, row_stride, s, out, cout, layer);
-    }
+    };
     let wlen = cout.checked_mul(9 * cin).ok_or(KernelError)?;
     let os = ops::check_3x3(src, row_stride, s, out, cout, wlen, layer)?;
     let k = 9 * cin;
@@ -45,7 +142,22 @@ fn conv3x3_impl<T: Activation>(
     let zp = layer.in_zp;
     for oy in 0..os.h {
         for ox in 0..os.w {
-            // Gather the centred 3×3×cin patch; padding stays 0.
+            // Interior: the patch is three contiguous row segments of 3·cin values.
+            let st = layer.stride;
+            if oy * st >= 1 && oy * st + 1 < s.h && ox * st >= 1 && ox * st + 1 < s.w {
+                let b = (oy * st - 1) * row_stride + (ox * st - 1) * cin;
+                for ky in 0..3 {
+                    let seg = &src[b + ky * row_stride..b + ky * row_stride + 3 * cin];
+                    let dst = &mut patch[ky * 3 * cin..(ky + 1) * 3 * cin];
+                    for (d, &v) in dst.iter_mut().zip(seg) {
+                        *d = (v.v() - zp) as i16;
+                    }
+                }
+                let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
+                project::<BLOCK>(layer.weights, patch, &d, &layer.out, o);
+                continue;
+            }
+            // Border: gather the centred 3×3×cin patch tap by tap; padding stays 0.
             for ky in 0..3 {
                 let iy = (oy * layer.stride + ky) as isize - 1;
                 for kx in 0..3 {
@@ -62,11 +174,7 @@ fn conv3x3_impl<T: Activation>(
                 }
             }
             let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
-            for (co, y) in o.iter_mut().enumerate() {
-                let (bias, m) = layer.channels.get(co);
-                let acc = bias.wrapping_add(dot(&layer.weights[co * k..(co + 1) * k], patch));
-                *y = quant::to_i8(acc, m, layer.out.zero_point, layer.out.lo, layer.out.hi);
-            }
+            project::<BLOCK>(layer.weights, patch, &d, &layer.out, o);
         }
     }
     Ok(os)
@@ -104,20 +212,62 @@ pub fn depthwise3x3(
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
     let c = s.c;
-    if c > MAX_FAST_CHANNELS {
+    let Some(d) = Decoded::new(layer).filter(|_| c <= MAX_FAST_CHANNELS) else {
         return ops::depthwise3x3(src, s, out, layer);
-    }
+    };
     let wlen = c.checked_mul(9).ok_or(KernelError)?;
     let os = ops::check_3x3(src, s.w * c, s, out, c, wlen, layer)?;
-    let mut bias = [0i32; MAX_FAST_CHANNELS];
-    for (ch, b) in bias[..c].iter_mut().enumerate() {
-        *b = layer.channels.get(ch).0;
-    }
+    let bias = &d.bias;
     let mut acc = [0i32; MAX_FAST_CHANNELS];
     let acc = &mut acc[..c];
     let zp = layer.in_zp;
+    // Interior pixels (all nine taps inside) fold the zero point into the bias:
+    // bias − zp·Σw + Σ w·x equals the reference's bias + Σ w·(x − zp) in wrapping i32.
+    let mut folded = [0i32; MAX_FAST_CHANNELS];
+    for (ch, f) in folded[..c].iter_mut().enumerate() {
+        let sw = (0..9).fold(0i32, |t, k| t.wrapping_add(w8(layer.weights[k * c + ch])));
+        *f = bias[ch].wrapping_sub(zp.wrapping_mul(sw));
+    }
+    let st = layer.stride;
+    let row = s.w * c;
     for oy in 0..os.h {
+        let y_inside = oy * st >= 1 && oy * st + 1 < s.h;
         for ox in 0..os.w {
+            if y_inside && ox * st >= 1 && ox * st + 1 < s.w {
+                let b0 = (oy * st - 1) * row + (ox * st - 1) * c;
+                let r0 = &src[b0..b0 + 3 * c];
+                let r1 = &src[b0 + row..b0 + row + 3 * c];
+                let r2 = &src[b0 + 2 * row..b0 + 2 * row + 3 * c];
+                let (x0, x1, x2) = (&r0[..c], &r0[c..2 * c], &r0[2 * c..]);
+                let (x3, x4, x5) = (&r1[..c], &r1[c..2 * c], &r1[2 * c..]);
+                let (x6, x7, x8) = (&r2[..c], &r2[c..2 * c], &r2[2 * c..]);
+                let w = &layer.weights[..9 * c];
+                let (w0, w1, w2) = (&w[..c], &w[c..2 * c], &w[2 * c..3 * c]);
+                let (w3, w4, w5) = (&w[3 * c..4 * c], &w[4 * c..5 * c], &w[5 * c..6 * c]);
+                let (w6, w7, w8_) = (&w[6 * c..7 * c], &w[7 * c..8 * c], &w[8 * c..9 * c]);
+                let o = &mut out[(oy * os.w + ox) * c..(oy * os.w + ox + 1) * c];
+                for ch in 0..c {
+                    let t = |x: &[i8], w: &[u8]| i32::from(x[ch]) * w8(w[ch]);
+                    let a = folded[ch]
+                        .wrapping_add(t(x0, w0))
+                        .wrapping_add(t(x1, w1))
+                        .wrapping_add(t(x2, w2))
+                        .wrapping_add(t(x3, w3))
+                        .wrapping_add(t(x4, w4))
+                        .wrapping_add(t(x5, w5))
+                        .wrapping_add(t(x6, w6))
+                        .wrapping_add(t(x7, w7))
+                        .wrapping_add(t(x8, w8_));
+                    o[ch] = quant::to_i8(
+                        a,
+                        d.mult[ch],
+                        layer.out.zero_point,
+                        layer.out.lo,
+                        layer.out.hi,
+                    );
+                }
+                continue;
+            }
             acc.copy_from_slice(&bias[..c]);
             for ky in 0..3 {
                 let iy = (oy * layer.stride + ky) as isize - 1;
@@ -138,8 +288,7 @@ pub fn depthwise3x3(
                 }
             }
             let o = &mut out[(oy * os.w + ox) * c..(oy * os.w + ox + 1) * c];
-            for (ch, (y, &a)) in o.iter_mut().zip(acc.iter()).enumerate() {
-                let (_, m) = layer.channels.get(ch);
+            for ((y, &a), &m) in o.iter_mut().zip(acc.iter()).zip(&d.mult[..c]) {
                 *y = quant::to_i8(a, m, layer.out.zero_point, layer.out.lo, layer.out.hi);
             }
         }
@@ -156,9 +305,9 @@ pub fn pointwise(
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
     let cin = s.c;
-    if cin > MAX_FAST_CHANNELS {
+    let Some(d) = Decoded::new(layer).filter(|_| cin <= MAX_FAST_CHANNELS) else {
         return ops::pointwise(src, s, out, cout, layer);
-    }
+    };
     let os = Shape::new(s.h, s.w, cout);
     let n_in = s.len().ok_or(KernelError)?;
     let n_out = os.len().ok_or(KernelError)?;
@@ -182,11 +331,50 @@ pub fn pointwise(
         for (d, &v) in x.iter_mut().zip(px) {
             *d = (i32::from(v) - zp) as i16;
         }
-        for (co, y) in o.iter_mut().enumerate() {
-            let (bias, m) = layer.channels.get(co);
-            let acc = bias.wrapping_add(dot(&layer.weights[co * cin..(co + 1) * cin], x));
-            *y = quant::to_i8(acc, m, layer.out.zero_point, layer.out.lo, layer.out.hi);
-        }
+        project::<BLOCK>(layer.weights, x, &d, &layer.out, o);
     }
     Ok(os)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use std::vec::Vec;
+
+    /// Both channel blockings (2 on ARM, 4 elsewhere) give the same bytes.
+    #[test]
+    fn project_blocks_agree() {
+        let mut rng = Rng::new(9);
+        for (k, cout) in [(16usize, 48usize), (48, 16), (9, 5), (72, 1), (3, 7)] {
+            let w: Vec<u8> = (0..k * cout).map(|_| rng.next_u32() as u8).collect();
+            let x: Vec<i16> = (0..k)
+                .map(|_| (rng.below(511) as i32 - 255) as i16)
+                .collect();
+            let mut ch = Vec::new();
+            for _ in 0..cout {
+                let b = rng.below(4001) as i32 - 2000;
+                ch.extend_from_slice(&b.to_le_bytes());
+                ch.extend_from_slice(&((1i32 << 30) + rng.below(1 << 29) as i32).to_le_bytes());
+                ch.push((-(rng.below(12) as i8) - 6) as u8);
+            }
+            let layer = Layer {
+                weights: &w,
+                channels: super::super::ops::Channels::new(&ch, cout).unwrap(),
+                in_zp: 0,
+                out: ops::OutQuant {
+                    zero_point: 3,
+                    lo: -100,
+                    hi: 120,
+                },
+                stride: 1,
+            };
+            let d = Decoded::new(&layer).unwrap();
+            let (mut a, mut b) = (std::vec![0i8; cout], std::vec![0i8; cout]);
+            project::<2>(&w, &x, &d, &layer.out, &mut a);
+            project::<4>(&w, &x, &d, &layer.out, &mut b);
+            assert_eq!(a, b);
+            assert!(a.iter().any(|&v| v != a[0]) || cout == 1);
+        }
+    }
 }

@@ -263,6 +263,10 @@ fn small_net_runs_fast_equals_reference() {
     assert_eq!(a, b);
     // Not degenerate: the grid varies.
     assert!(a.iter().max() != a.iter().min(), "{a:?}");
+    // The grid is a costmap: sampled bilinearly at keypoints, exact at cell centres.
+    let view = crate::costmap::CostmapView::new(&a, 5, 3, 8).unwrap();
+    assert_eq!(view.sample(8.0 + 3.5, 3.5), a[1]);
+    assert_eq!(view.sample(16.0 + 3.5, 8.0 + 3.5), a[5 + 2]);
 }
 
 #[test]
@@ -366,6 +370,34 @@ fn add_rescales_both_inputs() {
     assert_eq!(in_place, o);
     // a: (20−10)·0.1 = 1.0, b: 20·0.05 = 1.0 → 2.0 = 20. Then 0, (−110·0.1 + 120·0.05) = −5 → −50.
     assert_eq!(o, [20, 0, -50, 127]);
+}
+
+#[test]
+fn image_stem_fast_equals_reference() {
+    let mut rng = Rng::new(77);
+    for (h, w, stride, cout) in [
+        (24usize, 40usize, 2u8, 4usize),
+        (9, 7, 1, 3),
+        (5, 6, 2, 8),
+        (1, 1, 2, 4),
+    ] {
+        let stride_px = w + 5;
+        let img = rand_bytes(&mut rng, h * stride_px);
+        let spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, cout, stride, 0);
+        let layer = Layer {
+            weights: &spec.weights,
+            channels: Channels::new(&spec.channels, cout).unwrap(),
+            in_zp: 0,
+            out: spec.out,
+            stride: usize::from(stride),
+        };
+        let shape = Shape::new(h, w, 1);
+        let n = shape.strided(usize::from(stride), cout).len().unwrap();
+        let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+        ops::conv3x3(&img, stride_px, shape, &mut a, cout, &layer).unwrap();
+        fast::conv3x3_image(&img, stride_px, shape, &mut b, cout, &layer).unwrap();
+        assert_eq!(a, b, "{h}x{w} s{stride}");
+    }
 }
 
 proptest! {
