@@ -180,6 +180,15 @@ macro_rules! define_preset {
             /// The stereo tracker sized by this preset.
             pub type Tracker =
                 crate::tracking::Tracker<MAX_FEATURES, MAX_MAP_POINTS, WINDOW_KEYFRAMES>;
+            /// The tracker's front-end buffers (pyramids, features, ORB and stereo scratch: the
+            /// components listed above under those names).
+            pub type TrackerWorkspace = crate::tracking::Workspace<
+                PYRAMID_BYTES,
+                PIXELS,
+                WIDTH,
+                ORB_CANDIDATES,
+                MAX_FEATURES,
+            >;
 
             /// The state's parts and their sizes.
             pub const COMPONENTS: &[Component] = &[

@@ -11,9 +11,9 @@
 
 pub mod ba;
 pub mod cmd;
-pub mod frontend;
-pub mod replay;
 pub mod dataset;
 pub mod eval;
+pub mod frontend;
+pub mod replay;
 pub mod stack;
 pub mod synth;

@@ -19,10 +19,14 @@ enum Command {
     Audit(cmd::audit::Args),
     /// Solve a stereo bundle-adjustment problem file (Schur-complement LM, per-observation Huber).
     Ba(cmd::ba::Args),
+    /// Render a short clean and a short challenging synthetic sequence, replay both, print the metrics.
+    Demo(cmd::demo::Args),
     /// Extract ORB features from one image (timed); write them as CSV or draw them.
     Orb(cmd::orb::Args),
     /// Match ORB features between a rectified stereo pair (timed); write u_r and depth per match.
     Stereo(cmd::stereo::Args),
+    /// Run the stereo tracker over a dataset; write trajectory, per-frame CSVs, metrics and plots.
+    Replay(cmd::replay::Args),
     /// Render a sequence of the synthetic stereo world (KITTI layout, depth, challenge masks).
     Synth(cmd::synth::Args),
 }
@@ -32,8 +36,10 @@ fn main() {
     let result = match &cli.command {
         Command::Audit(a) => cmd::audit::run(a),
         Command::Ba(a) => cmd::ba::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
         Command::Orb(a) => cmd::orb::run(a),
         Command::Stereo(a) => cmd::stereo::run(a),
+        Command::Replay(a) => cmd::replay::run(a),
         Command::Synth(a) => cmd::synth::run(a),
     };
     if let Err(e) = result {

@@ -35,6 +35,7 @@
 //! feature index.
 
 pub mod frame;
+pub mod frontend;
 pub mod map;
 pub mod pose;
 pub mod report;
@@ -46,6 +47,7 @@ use crate::geometry::Se3;
 use crate::math;
 use crate::pyramid::Scales;
 use frame::{hamming, Desc, Frame};
+pub use frontend::Workspace;
 use map::{MapPoint, MapPoints, NO_POINT};
 use pose::{optimize_pose, PoseObs, PoseOut};
 pub use report::{Counts, FeatureRecord, FrameReport, Status};

@@ -2,6 +2,8 @@
 
 pub mod audit;
 pub mod ba;
+pub mod demo;
 pub mod orb;
+pub mod replay;
 pub mod stereo;
 pub mod synth;

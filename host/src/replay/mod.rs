@@ -11,54 +11,22 @@
 //! the left, or whose timestamp does not increase is skipped, counted and named in
 //! `failures.csv`; a bad calibration is an error before the first frame.
 
+pub mod engine;
 pub mod output;
 pub mod plot;
 pub mod timing;
 
+use crate::dataset::{StereoSequence, Trajectory};
+use crate::eval;
 use anyhow::{bail, Context, Result};
 use ivslam_core::camera::StereoCamera;
+use ivslam_core::costmap::CostmapView;
 use ivslam_core::geometry::Se3;
 use ivslam_core::image::ImageView;
-use ivslam_core::tracking::{Counts, FeatureRecord, Status, TrackError};
+use ivslam_core::tracking::{Counts, FeatureRecord, Probe, Status, TrackError};
 use output::{LineFile, Pose34};
 use std::path::{Path, PathBuf};
 use timing::{StageTimer, TimingLog, TimingSummary};
-
-/// One stereo frame as loaded from a dataset (8-bit, rectified).
-pub struct StereoFrame {
-    /// Timestamp, ns.
-    pub t_ns: i64,
-    /// Left image width, px.
-    pub width: usize,
-    /// Left image height, px.
-    pub height: usize,
-    /// Left image, packed rows.
-    pub left: Vec<u8>,
-    /// Right image width, px.
-    pub right_width: usize,
-    /// Right image height, px.
-    pub right_height: usize,
-    /// Right image, packed rows.
-    pub right: Vec<u8>,
-}
-
-/// A stereo sequence the replay can read.
-pub trait Sequence {
-    /// Name for messages.
-    fn name(&self) -> String;
-    /// Number of frames.
-    fn len(&self) -> usize;
-    /// Whether there are no frames.
-    fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    /// The rectified stereo camera (level-0 intrinsics of the loaded images).
-    fn camera(&self) -> Result<StereoCamera<f64>>;
-    /// Loads frame `i` (errors name the file).
-    fn load(&mut self, i: usize) -> Result<StereoFrame>;
-    /// Ground truth `(t_ns, world_from_cam)` of the left camera, if any.
-    fn ground_truth(&self) -> Option<Vec<(i64, Pose34)>>;
-}
 
 /// What the tracker reported for one frame, owned (preset-independent).
 #[derive(Clone, Debug)]
@@ -89,14 +57,12 @@ pub trait Engine: Send {
         left: &ImageView<'_>,
         right: &ImageView<'_>,
         t_ns: i64,
-        probe: &mut StageTimer,
+        costmap: Option<&CostmapView<'_>>,
+        probe: &mut dyn Probe,
     ) -> std::result::Result<FrameOut, TrackError>;
     /// Tracker counters as `(name, value)`.
     fn stats(&self) -> Vec<(&'static str, u64)>;
 }
-
-/// Builds the engine for the (possibly cropped) camera.
-pub type EngineFactory<'a> = dyn FnMut(&StereoCamera<f64>) -> Result<Box<dyn Engine>> + 'a;
 
 /// Replay settings.
 #[derive(Clone, Debug)]
@@ -109,6 +75,8 @@ pub struct Options {
     pub progress: bool,
     /// Process at most this many frames.
     pub max_frames: Option<usize>,
+    /// RPE pair distance; `None` chooses from the ground truth's length (see [`rpe_delta`]).
+    pub rpe_delta: Option<eval::Delta>,
 }
 
 /// A frame skipped because of bad input.
@@ -149,6 +117,12 @@ pub struct Summary {
     pub stats: Vec<(String, u64)>,
     /// Crop applied to fit the preset `(x0, y0, width, height)`, if any.
     pub crop: Option<(usize, usize, usize, usize)>,
+    /// Evaluation against ground truth, when the sequence has it.
+    pub metrics: Option<eval::Metrics>,
+    /// Largest distance of any pose from the first, m (motion of a static sequence).
+    pub max_excursion_m: f64,
+    /// Failure timestamps, ns.
+    pub failure_t_ns: Vec<i64>,
 }
 
 /// FNV-1a of the trajectory's f32 pose bits and timestamps (the determinism check).
@@ -209,53 +183,27 @@ fn ms(s: f64) -> String {
     format!("{:.3}", s * 1e3)
 }
 
-/// Runs `engine` over `seq`, writing the outputs into `opts.out`.
-///
-/// `make_engine` receives the (possibly cropped) camera; a crop is applied when the images are
-/// larger than the preset (centred, principal point shifted, so the calibration stays exact).
-pub fn replay(
-    seq: &mut dyn Sequence,
-    make_engine: &mut EngineFactory<'_>,
-    max_size: (usize, usize),
-    opts: &Options,
-) -> Result<Summary> {
+/// Runs a tracker of preset `preset` (`None`: the smallest that fits) over `seq`, writing the
+/// outputs into `opts.out`. Images larger than the preset are centre-cropped (principal point
+/// shifted, so the calibration stays exact).
+pub fn replay(seq: &dyn StereoSequence, preset: Option<&str>, opts: &Options) -> Result<Summary> {
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create output folder {}", opts.out.display()))?;
     let n = opts.max_frames.map_or(seq.len(), |m| m.min(seq.len()));
     if n == 0 {
         bail!("sequence {} has no frames", seq.name());
     }
-    let cam = seq
-        .camera()
-        .with_context(|| format!("calibration of {}", seq.name()))?;
-    // Size from the first readable frame decides the crop.
-    let mut first: Option<(usize, StereoFrame)> = None;
-    let mut early_skips = Vec::new();
-    for i in 0..n {
-        match seq.load(i) {
-            Ok(f) => {
-                first = Some((i, f));
-                break;
-            }
-            Err(e) => early_skips.push(Skip {
-                frame: i,
-                reason: format!("{e:#}"),
-            }),
-        }
-    }
-    let Some((first_i, first_f)) = first else {
-        bail!(
-            "no frame of {} could be read (first error: {})",
-            seq.name(),
-            early_skips
-                .first()
-                .map_or(String::new(), |s| s.reason.clone())
-        );
+    let cam = seq.camera();
+    let (w0, h0) = seq.image_size();
+    let (w0, h0) = (w0 as usize, h0 as usize);
+    let preset = match preset {
+        Some(p) => p.to_ascii_lowercase(),
+        None => engine::auto_preset(w0, h0).to_string(),
     };
-    let crop_c = crop_to_fit(first_f.width, first_f.height, max_size.0, max_size.1);
+    let max_size = engine::preset_size(&preset)?;
+    let crop_c = crop_to_fit(w0, h0, max_size.0, max_size.1);
     let cam = cropped_camera(&cam, crop_c)?;
-    let mut engine = make_engine(&cam)?;
-
+    let mut engine = engine::make(&preset, &cam)?;
     let mut tum = LineFile::create(&opts.out, "trajectory.tum", "")?;
     let mut frames_csv = LineFile::create(&opts.out, "frames.csv", output::FRAMES_HEADER)?;
     let mut failures_csv = LineFile::create(&opts.out, "failures.csv", output::FAILURES_HEADER)?;
@@ -268,13 +216,6 @@ pub fn replay(
     } else {
         None
     };
-    for s in &early_skips {
-        failures_csv.line(&format!(
-            "{},,skip,\"{}\"",
-            s.frame,
-            s.reason.replace('"', "'")
-        ))?;
-    }
     let bar = if opts.progress {
         let b = indicatif::ProgressBar::new(n as u64);
         b.set_style(
@@ -289,22 +230,17 @@ pub fn replay(
     } else {
         indicatif::ProgressBar::hidden()
     };
-    bar.set_position(first_i as u64);
 
-    let mut skipped = early_skips;
+    let mut skipped = Vec::new();
+    let mut failure_t_ns = Vec::new();
     let mut trajectory = Vec::new();
     let mut failure_at = Vec::new();
     let mut failures = 0;
     let mut timing = TimingLog::default();
     let mut timer = StageTimer::new();
     let mut counts = Vec::new();
-    let mut pending = Some((first_i, first_f));
-    for i in first_i..n {
-        let frame = match pending.take() {
-            Some((_, f)) => Ok(f),
-            None => seq.load(i),
-        };
-        let frame = match frame {
+    for i in 0..n {
+        let frame = match seq.frame(i) {
             Ok(f) => f,
             Err(e) => {
                 let reason = format!("{e:#}");
@@ -314,41 +250,41 @@ pub fn replay(
                 continue;
             }
         };
+        let t_ns = (frame.t_s * 1e9).round() as i64;
+        let (fw, fh) = (frame.left.width() as usize, frame.left.height() as usize);
         let mut skip = |reason: String, failures_csv: &mut LineFile| -> Result<()> {
-            failures_csv.line(&format!("{i},{},skip,\"{}\"", frame.t_ns, reason))?;
+            failures_csv.line(&format!("{i},{t_ns},skip,\"{}\"", reason.replace('"', "'")))?;
             skipped.push(Skip { frame: i, reason });
             Ok(())
         };
-        if frame.right_width != frame.width || frame.right_height != frame.height {
+        if (frame.right.width() as usize, frame.right.height() as usize) != (fw, fh) {
             skip(
                 format!(
-                    "right image is {}x{}, left is {}x{}",
-                    frame.right_width, frame.right_height, frame.width, frame.height
+                    "right image is {}x{}, left is {fw}x{fh}",
+                    frame.right.width(),
+                    frame.right.height()
                 ),
                 &mut failures_csv,
             )?;
             bar.inc(1);
             continue;
         }
+        if (fw, fh) != (w0, h0) {
+            skip(
+                format!("image is {fw}x{fh}, the sequence's is {w0}x{h0}"),
+                &mut failures_csv,
+            )?;
+            bar.inc(1);
+            continue;
+        }
         let (lw, lh, l, r) = match crop_c {
-            Some(c) if frame.width >= c.0 + c.2 && frame.height >= c.1 + c.3 => (
+            Some(c) => (
                 c.2,
                 c.3,
-                crop(&frame.left, frame.width, c),
-                crop(&frame.right, frame.width, c),
+                crop(frame.left.as_raw(), fw, c),
+                crop(frame.right.as_raw(), fw, c),
             ),
-            Some(_) => {
-                skip(
-                    format!(
-                        "image {}x{} is smaller than the first frame's",
-                        frame.width, frame.height
-                    ),
-                    &mut failures_csv,
-                )?;
-                bar.inc(1);
-                continue;
-            }
-            None => (frame.width, frame.height, frame.left, frame.right),
+            None => (fw, fh, frame.left.into_raw(), frame.right.into_raw()),
         };
         let views = ImageView::packed(&l, lw, lh)
             .and_then(|a| ImageView::packed(&r, lw, lh).map(|b| (a, b)));
@@ -361,7 +297,7 @@ pub fn replay(
             }
         };
         timer.begin();
-        let out = match engine.step(&lv, &rv, frame.t_ns, &mut timer) {
+        let out = match engine.step(&lv, &rv, t_ns, None, &mut timer) {
             Ok(o) => o,
             Err(e) => {
                 skip(format!("{e}"), &mut failures_csv)?;
@@ -374,22 +310,22 @@ pub fn replay(
         if out.failure {
             failures += 1;
             failure_at.push(trajectory.len());
+            failure_t_ns.push(t_ns);
             failures_csv.line(&format!(
-                "{i},{},failure,\"tracking lost ({} map matches, {} inliers)\"",
-                frame.t_ns, out.counts.map_matches, out.counts.inliers
+                "{i},{t_ns},failure,\"tracking lost ({} map matches, {} inliers)\"",
+                out.counts.map_matches, out.counts.inliers
             ))?;
         }
         if let Some(p) = out.world_from_cam {
             let p34 = output::pose34(&p);
-            tum.line(&output::tum_line(frame.t_ns, &p34))?;
-            trajectory.push((frame.t_ns, p34));
+            tum.line(&output::tum_line(t_ns, &p34))?;
+            trajectory.push((t_ns, p34));
         }
         let c = out.counts;
         counts.push((i, c));
         let st = timer.secs;
         frames_csv.line(&format!(
-            "{i},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            frame.t_ns,
+            "{i},{t_ns},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             out.status.as_str(),
             u8::from(out.failure),
             u8::from(out.keyframe),
@@ -446,9 +382,28 @@ pub fn replay(
             .map(|(k, v)| (k.to_string(), v))
             .collect(),
         crop: crop_c,
+        metrics: None,
+        max_excursion_m: 0.0,
+        failure_t_ns,
     };
-    write_plots(&opts.out, &summary, seq.ground_truth().as_deref())?;
+    let mut summary = summary;
+    summary.max_excursion_m = max_excursion(&summary.trajectory);
+    if let Some(gt) = seq.ground_truth_trajectory() {
+        match evaluate(&gt, &summary, opts.rpe_delta) {
+            Ok(m) => summary.metrics = Some(m),
+            Err(e) => eprintln!("warning: no metrics for {}: {e:#}", seq.name()),
+        }
+    }
+    let gt34 = seq.ground_truth().map(|g| {
+        g.iter()
+            .map(|(t, p)| ((t * 1e9).round() as i64, se3_f64_to_34(p)))
+            .collect::<Vec<_>>()
+    });
+    write_plots(&opts.out, &summary, gt34.as_deref())?;
     write_counts_plot(&opts.out, &summary.sequence, &counts)?;
+    let mpath = opts.out.join("metrics.json");
+    std::fs::write(&mpath, serde_json::to_string_pretty(&summary)?)
+        .with_context(|| format!("cannot write {}", mpath.display()))?;
     Ok(summary)
 }
 
@@ -547,4 +502,66 @@ pub fn write_counts_plot(dir: &Path, name: &str, counts: &[(usize, Counts)]) -> 
     );
     let p = dir.join("counts.svg");
     std::fs::write(&p, svg).with_context(|| format!("cannot write {}", p.display()))
+}
+
+fn se3_f64_to_34(p: &Se3<f64>) -> Pose34 {
+    let r = p.rot.matrix();
+    let mut m = [[0.0; 4]; 3];
+    for (i, row) in m.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().take(3).enumerate() {
+            *v = r[(i, j)];
+        }
+        row[3] = p.trans[i];
+    }
+    m
+}
+
+/// Largest distance of a pose from the first pose, m.
+pub fn max_excursion(traj: &[(i64, Pose34)]) -> f64 {
+    let Some(first) = traj.first() else {
+        return 0.0;
+    };
+    traj.iter()
+        .map(|(_, p)| {
+            let d: f64 = (0..3).map(|k| (p[k][3] - first.1[k][3]).powi(2)).sum();
+            d.sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The estimate as an evaluation trajectory (seconds, `world_from_cam`).
+pub fn estimate_trajectory(traj: &[(i64, Pose34)]) -> Trajectory {
+    let mut t = Trajectory::default();
+    for (ns, p) in traj {
+        t.stamps.push(*ns as f64 * 1e-9);
+        t.poses.push(crate::dataset::Pose {
+            r: nalgebra::Matrix3::from_fn(|i, j| p[i][j]),
+            t: nalgebra::Vector3::new(p[0][3], p[1][3], p[2][3]),
+        });
+    }
+    t
+}
+
+/// The RPE pair distance for a ground truth of `length_m`: 10 m pairs from 50 m of travel
+/// (KITTI-like), 1 m pairs from 5 m (EuRoC's protocol), else every 10th frame.
+pub fn rpe_delta(length_m: f64) -> eval::Delta {
+    if length_m >= 50.0 {
+        eval::Delta::Meters(10.0)
+    } else if length_m >= 5.0 {
+        eval::Delta::Meters(1.0)
+    } else {
+        eval::Delta::Frames(10)
+    }
+}
+
+/// Evaluates a replay against `gt` with failure segments (the `ivslam eval` figures).
+pub fn evaluate(gt: &Trajectory, s: &Summary, delta: Option<eval::Delta>) -> Result<eval::Metrics> {
+    let est = estimate_trajectory(&s.trajectory);
+    let (g, e) = eval::associate(gt, &est, crate::dataset::GT_ASSOCIATION_MAX_DIFF_S)?;
+    let delta = delta.unwrap_or_else(|| rpe_delta(g.path_length()));
+    let cfg = eval::EvalConfig {
+        delta,
+        failures: s.failure_t_ns.iter().map(|&t| t as f64 * 1e-9).collect(),
+    };
+    Ok(eval::evaluate(&g, &e, &cfg)?.metrics)
 }

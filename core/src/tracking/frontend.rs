@@ -1,0 +1,183 @@
+//! The tracker's front end: one stereo pair → pyramids → ORB on both images (guided by the
+//! costmap when given) → stereo matches → the tracker's [`Frame`].
+//!
+//! All buffers live in a caller-owned [`Workspace`] (sized by a preset, see
+//! `preset::*::TrackerWorkspace`); nothing is allocated. The costmap (if any) is the left image's
+//! and is used for both images' extraction (DESIGN.md §6) and for every feature's cost.
+
+use super::frame::{Feature, Frame};
+use super::{cost_at, NoProbe, Probe, Stage, TrackError, Tracker};
+use crate::costmap::CostmapView;
+use crate::image::ImageView;
+use crate::orb::{self, Features, OrbScratch};
+use crate::pyramid::Pyramid;
+use crate::stereo::{self, StereoMatches, StereoScratch};
+
+/// Working memory of the front end for images of up to `P` pixels, `WID` px wide, with
+/// pyramids of `B` bytes, `C` FAST candidates and `F` features per image.
+pub struct Workspace<
+    const B: usize,
+    const P: usize,
+    const WID: usize,
+    const C: usize,
+    const F: usize,
+> {
+    /// Left pyramid.
+    pub left_pyramid: Pyramid<B>,
+    /// Right pyramid.
+    pub right_pyramid: Pyramid<B>,
+    /// Left features.
+    pub left: Features<F>,
+    /// Right features.
+    pub right: Features<F>,
+    /// ORB working memory (shared by both images, one after the other).
+    pub orb: OrbScratch<P, WID, C>,
+    /// Stereo results per left feature.
+    pub matches: StereoMatches<F>,
+    /// Stereo working memory.
+    pub stereo: StereoScratch<F>,
+    /// Extraction settings.
+    pub orb_config: orb::Config,
+}
+
+impl<const B: usize, const P: usize, const WID: usize, const C: usize, const F: usize> Default
+    for Workspace<B, P, WID, C, F>
+{
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const B: usize, const P: usize, const WID: usize, const C: usize, const F: usize>
+    Workspace<B, P, WID, C, F>
+{
+    /// An empty workspace extracting `F` features per image (a `const fn`, for statics).
+    pub const fn new() -> Self {
+        Self {
+            left_pyramid: Pyramid::new(),
+            right_pyramid: Pyramid::new(),
+            left: Features::new(),
+            right: Features::new(),
+            orb: OrbScratch::new(),
+            matches: StereoMatches::new(),
+            stereo: StereoScratch::new(),
+            orb_config: orb::Config::new(F),
+        }
+    }
+}
+
+/// Fills `frame` from the left features, their stereo matches and the costmap.
+pub fn fill_frame<const N: usize, const F: usize>(
+    left: &Features<N>,
+    matches: &StereoMatches<N>,
+    costmap: Option<&CostmapView<'_>>,
+    width: usize,
+    height: usize,
+    frame: &mut Frame<F>,
+) {
+    frame.clear(width, height);
+    let sm = matches.as_slice();
+    for (i, kp) in left.keypoints().iter().enumerate() {
+        let m = sm.get(i).copied().unwrap_or(stereo::StereoMatch::NONE);
+        let (u_r, depth_m) = if m.is_matched() {
+            (m.u_r, m.depth_m)
+        } else {
+            (-1.0, 0.0)
+        };
+        let f = Feature {
+            x: kp.x,
+            y: kp.y,
+            level: kp.level,
+            angle_deg: kp.angle_deg,
+            u_r,
+            depth_m,
+            cost: cost_at(costmap, kp.x, kp.y),
+        };
+        if frame.push(f).is_err() {
+            break;
+        }
+    }
+}
+
+impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
+    /// Tracks one rectified stereo pair taken at `t_ns` (strictly increasing). With a costmap
+    /// (the left image's), extraction spends its budget where the map is reliable and each
+    /// observation's Huber threshold is scaled by `q = (1 − c)/(1 + c)`.
+    pub fn track<const B: usize, const P: usize, const WID: usize, const C: usize>(
+        &mut self,
+        left: &ImageView<'_>,
+        right: &ImageView<'_>,
+        t_ns: i64,
+        costmap: Option<&CostmapView<'_>>,
+        ws: &mut Workspace<B, P, WID, C, F>,
+    ) -> Result<&super::FrameReport<F>, TrackError> {
+        self.track_probed(left, right, t_ns, costmap, ws, &mut NoProbe)
+    }
+
+    /// [`Tracker::track`] reporting stage boundaries to `probe` (for host-side timing).
+    pub fn track_probed<const B: usize, const P: usize, const WID: usize, const C: usize>(
+        &mut self,
+        left: &ImageView<'_>,
+        right: &ImageView<'_>,
+        t_ns: i64,
+        costmap: Option<&CostmapView<'_>>,
+        ws: &mut Workspace<B, P, WID, C, F>,
+        probe: &mut dyn Probe,
+    ) -> Result<&super::FrameReport<F>, TrackError> {
+        self.check_time(t_ns)?;
+        let (w, h) = (left.width(), left.height());
+        if right.width() != w || right.height() != h {
+            return Err(TrackError::StereoSizeMismatch);
+        }
+        if w > WID || w.saturating_mul(h) > P {
+            return Err(TrackError::TooLarge {
+                width: w,
+                height: h,
+            });
+        }
+        if let Some(c) = costmap {
+            if c.width() * c.cell_px() < w || c.height() * c.cell_px() < h {
+                return Err(TrackError::CostmapMismatch);
+            }
+        }
+        probe.enter(Stage::Extract);
+        let cfg = self.config();
+        let (levels, scale) = (cfg.levels, cfg.scale_factor);
+        ws.left_pyramid
+            .build(left, levels, scale)
+            .map_err(|_| TrackError::Frontend)?;
+        ws.right_pyramid
+            .build(right, levels, scale)
+            .map_err(|_| TrackError::Frontend)?;
+        orb::extract_into(
+            &ws.left_pyramid,
+            costmap,
+            &ws.orb_config,
+            &mut ws.orb,
+            &mut ws.left,
+        )
+        .map_err(|_| TrackError::Frontend)?;
+        orb::extract_into(
+            &ws.right_pyramid,
+            costmap,
+            &ws.orb_config,
+            &mut ws.orb,
+            &mut ws.right,
+        )
+        .map_err(|_| TrackError::Frontend)?;
+        probe.enter(Stage::Stereo);
+        let cam = *self.camera();
+        stereo::match_into(
+            &ws.left_pyramid,
+            &ws.right_pyramid,
+            &ws.left,
+            &ws.right,
+            &cam,
+            &mut ws.stereo,
+            &mut ws.matches,
+        )
+        .map_err(|_| TrackError::Frontend)?;
+        fill_frame(&ws.left, &ws.matches, costmap, w, h, self.frame_mut());
+        self.track_frame(ws.left.descriptors(), t_ns, costmap.is_some(), probe)
+    }
+}
