@@ -8,7 +8,7 @@
 //!
 //! | preset | image | target | features | window | map points |
 //! |---|---|---|---|---|---|
-//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 400 | 4 | 800 |
+//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 400 | 4 | 768 |
 //! | `Vga` | 640×480 | Cortex-A | 1200 | 7 | 5000 |
 //! | `Kitti` | 1241×376 | Cortex-A | 2000 | 10 | 10000 |
 //!
@@ -16,7 +16,7 @@
 //! assertion checks that the state plus the reserved stack fits the 1 MiB budget.
 //!
 //! `Qvga` was 500 features / 5 keyframes / 1500 points; with the tracker and the window BA in
-//! the state that came to 1.18 MiB, so it is 400 / 4 / 800 (the map holds two keyframes' worth
+//! the state that came to 1.18 MiB, so it is 400 / 4 / 768 (the map holds two keyframes' worth
 //! of stereo points per window keyframe). The two 8-level pyramids (465 KiB) dominate.
 
 use crate::pyramid::{self, MAX_LEVELS};
@@ -180,14 +180,17 @@ macro_rules! define_preset {
             /// The stereo tracker sized by this preset.
             pub type Tracker =
                 crate::tracking::Tracker<MAX_FEATURES, MAX_MAP_POINTS, WINDOW_KEYFRAMES>;
-            /// The tracker's front-end buffers (pyramids, features, ORB and stereo scratch: the
-            /// components listed above under those names).
+            /// The tracker's buffers outside [`Tracker`]: pyramids, features, ORB and stereo
+            /// scratch and the window BA (the components listed under those names).
             pub type TrackerWorkspace = crate::tracking::Workspace<
                 PYRAMID_BYTES,
                 PIXELS,
                 WIDTH,
                 ORB_CANDIDATES,
                 MAX_FEATURES,
+                BA_KEYFRAMES,
+                BA_POINTS,
+                MAX_OBSERVATIONS,
             >;
 
             /// The state's parts and their sizes.
@@ -237,7 +240,7 @@ define_preset!(
     /// 320×240 on a Cortex-M7 with 1 MiB of SRAM.
     qvga, "qvga",
     width: 320, height: 240, features: 400, window: 4,
-    map_points: 800, arena: 96 * 1024, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
+    map_points: 768, arena: 96 * 1024, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
 );
 define_preset!(
     /// 640×480 (EuRoC-class cameras) on a Cortex-A board.

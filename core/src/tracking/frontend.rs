@@ -7,6 +7,7 @@
 
 use super::frame::{Feature, Frame};
 use super::{cost_at, NoProbe, Probe, Stage, TrackError, Tracker};
+use crate::ba::WindowBa;
 use crate::costmap::CostmapView;
 use crate::image::ImageView;
 use crate::orb::{self, Features, OrbScratch};
@@ -14,13 +15,17 @@ use crate::pyramid::Pyramid;
 use crate::stereo::{self, StereoMatches, StereoScratch};
 
 /// Working memory of the front end for images of up to `P` pixels, `WID` px wide, with
-/// pyramids of `B` bytes, `C` FAST candidates and `F` features per image.
+/// pyramids of `B` bytes, `C` FAST candidates and `F` features per image, and a window BA of
+/// `KF` keyframes, `BP` points and `O` observations.
 pub struct Workspace<
     const B: usize,
     const P: usize,
     const WID: usize,
     const C: usize,
     const F: usize,
+    const KF: usize,
+    const BP: usize,
+    const O: usize,
 > {
     /// Left pyramid.
     pub left_pyramid: Pyramid<B>,
@@ -36,23 +41,42 @@ pub struct Workspace<
     pub matches: StereoMatches<F>,
     /// Stereo working memory.
     pub stereo: StereoScratch<F>,
+    /// The sliding-window BA problem (rebuilt at every keyframe).
+    pub ba: WindowBa<f32, KF, BP, O>,
     /// Extraction settings.
     pub orb_config: orb::Config,
 }
 
-impl<const B: usize, const P: usize, const WID: usize, const C: usize, const F: usize> Default
-    for Workspace<B, P, WID, C, F>
+impl<
+        const B: usize,
+        const P: usize,
+        const WID: usize,
+        const C: usize,
+        const F: usize,
+        const KF: usize,
+        const BP: usize,
+        const O: usize,
+    > Default for Workspace<B, P, WID, C, F, KF, BP, O>
 {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl<const B: usize, const P: usize, const WID: usize, const C: usize, const F: usize>
-    Workspace<B, P, WID, C, F>
+impl<
+        const B: usize,
+        const P: usize,
+        const WID: usize,
+        const C: usize,
+        const F: usize,
+        const KF: usize,
+        const BP: usize,
+        const O: usize,
+    > Workspace<B, P, WID, C, F, KF, BP, O>
 {
-    /// An empty workspace extracting `F` features per image (a `const fn`, for statics).
-    pub const fn new() -> Self {
+    /// An empty workspace extracting `F` features per image. (Not a `const fn` because the
+    /// window BA's constructor is not.)
+    pub fn new() -> Self {
         Self {
             left_pyramid: Pyramid::new(),
             right_pyramid: Pyramid::new(),
@@ -61,6 +85,7 @@ impl<const B: usize, const P: usize, const WID: usize, const C: usize, const F: 
             orb: OrbScratch::new(),
             matches: StereoMatches::new(),
             stereo: StereoScratch::new(),
+            ba: WindowBa::new(),
             orb_config: orb::Config::new(F),
         }
     }
@@ -103,25 +128,41 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
     /// Tracks one rectified stereo pair taken at `t_ns` (strictly increasing). With a costmap
     /// (the left image's), extraction spends its budget where the map is reliable and each
     /// observation's Huber threshold is scaled by `q = (1 − c)/(1 + c)`.
-    pub fn track<const B: usize, const P: usize, const WID: usize, const C: usize>(
+    pub fn track<
+        const B: usize,
+        const P: usize,
+        const WID: usize,
+        const C: usize,
+        const KF: usize,
+        const BP: usize,
+        const O: usize,
+    >(
         &mut self,
         left: &ImageView<'_>,
         right: &ImageView<'_>,
         t_ns: i64,
         costmap: Option<&CostmapView<'_>>,
-        ws: &mut Workspace<B, P, WID, C, F>,
+        ws: &mut Workspace<B, P, WID, C, F, KF, BP, O>,
     ) -> Result<&super::FrameReport<F>, TrackError> {
         self.track_probed(left, right, t_ns, costmap, ws, &mut NoProbe)
     }
 
     /// [`Tracker::track`] reporting stage boundaries to `probe` (for host-side timing).
-    pub fn track_probed<const B: usize, const P: usize, const WID: usize, const C: usize>(
+    pub fn track_probed<
+        const B: usize,
+        const P: usize,
+        const WID: usize,
+        const C: usize,
+        const KF: usize,
+        const BP: usize,
+        const O: usize,
+    >(
         &mut self,
         left: &ImageView<'_>,
         right: &ImageView<'_>,
         t_ns: i64,
         costmap: Option<&CostmapView<'_>>,
-        ws: &mut Workspace<B, P, WID, C, F>,
+        ws: &mut Workspace<B, P, WID, C, F, KF, BP, O>,
         probe: &mut dyn Probe,
     ) -> Result<&super::FrameReport<F>, TrackError> {
         self.check_time(t_ns)?;
@@ -178,6 +219,32 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         )
         .map_err(|_| TrackError::Frontend)?;
         fill_frame(&ws.left, &ws.matches, costmap, w, h, self.frame_mut());
-        self.track_frame(ws.left.descriptors(), t_ns, costmap.is_some(), probe)
+        let use_cost = costmap.is_some();
+        let keyframe = {
+            let r = self.track_frame(
+                ws.left.descriptors(),
+                t_ns,
+                use_cost,
+                &mut NoStageDone(probe),
+            )?;
+            r.keyframe && r.status == super::Status::Ok
+        };
+        if keyframe {
+            probe.enter(Stage::Ba);
+            self.refine_window(&mut ws.ba, use_cost);
+        }
+        probe.enter(Stage::Done);
+        Ok(self.report())
+    }
+}
+
+/// Passes stage boundaries on, except [`Stage::Done`] (the caller ends the frame after BA).
+struct NoStageDone<'a>(&'a mut dyn Probe);
+
+impl Probe for NoStageDone<'_> {
+    fn enter(&mut self, stage: Stage) {
+        if stage != Stage::Done {
+            self.0.enter(stage);
+        }
     }
 }

@@ -41,6 +41,7 @@ pub mod pose;
 pub mod report;
 pub mod window;
 
+use crate::ba::{huber_delta, Measurement, WindowBa, WindowConfig, WindowObservation};
 use crate::camera::StereoCamera;
 use crate::costmap::{quality, CostmapView};
 use crate::geometry::Se3;
@@ -317,6 +318,8 @@ pub struct Tracker<const F: usize, const M: usize, const W: usize> {
     initialized: bool,
     frame_index: u32,
     last_t_ns: Option<i64>,
+    /// Per map slot: its index in the window-BA problem (or [`NO_POINT`]).
+    ba_index: [u16; M],
     stats: Stats,
 }
 
@@ -391,6 +394,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
             initialized: false,
             frame_index: 0,
             last_t_ns: None,
+            ba_index: [NO_POINT; M],
             stats: Stats {
                 frames: 0,
                 posed: 0,
@@ -527,8 +531,6 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
                     if self.need_keyframe() {
                         self.insert_keyframe(descs, fi, &pose);
                         self.report.keyframe = true;
-                        probe.enter(Stage::Ba);
-                        self.run_ba(use_cost);
                     }
                 }
                 None => {
@@ -1084,8 +1086,134 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         }
     }
 
-    /// Sliding-window BA over the window (wired in with the BA stage).
-    fn run_ba(&mut self, _use_cost: bool) {}
+    /// Sliding-window BA over the keyframe window (ORB-SLAM2 local BA schedule), run after a new
+    /// keyframe: the oldest window keyframe is held fixed (the gauge), the others and every map
+    /// point move; observations the BA flags as outliers are removed (points left without
+    /// observations go), and the newest keyframe's refined pose becomes the current pose.
+    /// `use_cost` scales each observation's Huber threshold by its cost's quality. Returns
+    /// whether the BA ran.
+    pub fn refine_window<const KF: usize, const BP: usize, const O: usize>(
+        &mut self,
+        ba: &mut WindowBa<f32, KF, BP, O>,
+        use_cost: bool,
+    ) -> bool {
+        if self.window.len() < 2 || !self.initialized {
+            return false;
+        }
+        ba.clear();
+        // Points in slot order; `ba_index[id]` is the point's index in the problem.
+        self.ba_index.fill(NO_POINT);
+        let mut np = 0u16;
+        let mut full = false;
+        let (map, ba_index) = (&self.map, &mut self.ba_index);
+        map.for_each(|id, p| {
+            if full {
+                return;
+            }
+            match ba.add_point(p.pos_w) {
+                Ok(_) => {
+                    ba_index[usize::from(id)] = np;
+                    np += 1;
+                }
+                Err(_) => full = true,
+            }
+        });
+        for k in 0..self.window.len() {
+            let Some(kf) = self.window.get(k) else {
+                continue;
+            };
+            if ba.add_keyframe(kf.cam_from_world, k == 0).is_err() {
+                return false;
+            }
+            for o in kf.obs() {
+                let bi = self.ba_index[usize::from(o.point)];
+                if bi == NO_POINT {
+                    continue;
+                }
+                let measurement = if o.u_r >= 0.0 {
+                    Measurement::Stereo {
+                        u_l: o.u,
+                        v: o.v,
+                        u_r: o.u_r,
+                    }
+                } else {
+                    Measurement::Mono { u: o.u, v: o.v }
+                };
+                let obs = WindowObservation {
+                    keyframe: k as u16,
+                    point: u32::from(bi),
+                    measurement,
+                    inv_sigma2: self.scales.inv_sigma2(usize::from(o.level)),
+                    huber_delta: huber_delta(measurement.dof(), q_of(o.cost, use_cost)),
+                };
+                if ba.add_observation(obs).is_err() {
+                    return false;
+                }
+            }
+        }
+        if ba.solve(&self.cam, &WindowConfig::default()).is_err() {
+            return false;
+        }
+        self.stats.ba_runs += 1;
+        // Write back poses and points.
+        for k in 1..self.window.len() {
+            if let (Some(kf), Some(b)) = (self.window.get_mut(k), ba.keyframes().get(k)) {
+                if b.cam_from_world.is_finite() {
+                    kf.cam_from_world = b.cam_from_world;
+                }
+            }
+        }
+        let pts = ba.points();
+        let ba_index = &self.ba_index;
+        self.map.for_each_mut(|id, p| {
+            let bi = ba_index[usize::from(id)];
+            if let Some(q) = pts.get(usize::from(bi)) {
+                if q.iter().all(|v| v.is_finite()) {
+                    p.pos_w = *q;
+                }
+            }
+        });
+        // Drop outlier observations, in the order they were added.
+        let outliers = ba.outliers();
+        let mut j = 0usize;
+        let mut dropped = 0u32;
+        for k in 0..self.window.len() {
+            let (map, ba_index) = (&mut self.map, &self.ba_index);
+            let Some(kf) = self.window.get_mut(k) else {
+                continue;
+            };
+            kf.retain(|o| {
+                if ba_index[usize::from(o.point)] == NO_POINT {
+                    return true;
+                }
+                let out = outliers.get(j).copied().unwrap_or(false);
+                j += 1;
+                if out {
+                    if let Some(p) = map.get_mut(o.point) {
+                        p.n_obs = p.n_obs.saturating_sub(1);
+                    }
+                    dropped += 1;
+                }
+                !out
+            });
+        }
+        self.stats.ba_outliers += dropped;
+        if dropped > 0 {
+            let gone = self.map.retain(|_, p| p.n_obs > 0);
+            self.stats.points_culled += gone;
+            if gone > 0 {
+                self.purge_dead_observations();
+            }
+        }
+        if let Some(kf) = self.window.newest() {
+            self.last_pose = kf.cam_from_world;
+            if self.report.keyframe && self.report.cam_from_world.is_some() {
+                self.report.cam_from_world = Some(kf.cam_from_world);
+            }
+        }
+        // The last frame's points moved: nothing to redo, they are looked up by id.
+        true
+    }
 
     /// Keeps the current frame's matched points for the next motion search.
     fn remember_last(&mut self) {
