@@ -24,6 +24,11 @@
 //!
 //! Stages of the frame pipeline (ORB extraction, stereo matching, costmap inference, tracking,
 //! bundle adjustment) are added on top of these, each as its own module.
+//!
+//! [`tracking`] is the frame step that ties them together: `Tracker::track(left, right, t_ns,
+//! costmap, workspace)` builds the pyramids, extracts ORB, matches stereo, tracks against the
+//! fixed-capacity map, decides keyframes, runs the window BA and reports the pose, status,
+//! counts and per-feature χ² (`preset::<p>::Tracker` / `TrackerWorkspace` are the sized types).
 
 #![no_std]
 #![forbid(unsafe_code)]
