@@ -361,3 +361,157 @@ mod ba_workload_tests {
         assert_ne!(a, b);
     }
 }
+
+/// What the tracking workload produced.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TrackingDigests {
+    /// Frames tracked.
+    pub frames: u32,
+    /// Frames with a pose.
+    pub posed: u32,
+    /// Failure events.
+    pub failures: u32,
+    /// FNV-1a over every frame's status, counts and pose bits (`cam_from_world`, f32).
+    pub trajectory: u64,
+}
+
+/// Writes the tracking digests as `key = value` lines.
+pub fn write_tracking(w: &mut dyn core::fmt::Write, d: &TrackingDigests) -> core::fmt::Result {
+    writeln!(w, "tracking.frames = {}", d.frames)?;
+    writeln!(w, "tracking.posed = {}", d.posed)?;
+    writeln!(w, "tracking.failures = {}", d.failures)?;
+    writeln!(w, "digest.tracking = {:#018x}", d.trajectory)
+}
+
+/// The tracking workload: tracks the stereo pairs `frames` yields (left, right, t_ns) with
+/// `tracker` (already configured with the sequence's camera) and `ws`, and digests every frame's
+/// report. Frames the tracker rejects (bad size, time not increasing) are digested as a marker
+/// and skipped.
+///
+/// Not part of [`report`]: a Qvga tracker and its workspace take the whole 1 MiB budget
+/// (`ivslam audit --preset qvga`), so the firmware cannot hold them next to [`Workspace`]; the
+/// firmware must place `preset::qvga::Tracker` and `preset::qvga::TrackerWorkspace` itself.
+pub fn tracking<
+    'a,
+    const F: usize,
+    const M: usize,
+    const W: usize,
+    const B: usize,
+    const P: usize,
+    const WID: usize,
+    const C: usize,
+    const KF: usize,
+    const BP: usize,
+    const O: usize,
+>(
+    tracker: &mut crate::tracking::Tracker<F, M, W>,
+    ws: &mut crate::tracking::Workspace<B, P, WID, C, F, KF, BP, O>,
+    frames: impl Iterator<Item = (ImageView<'a>, ImageView<'a>, i64)>,
+) -> TrackingDigests {
+    let mut d = Digest::new();
+    let mut out = TrackingDigests {
+        frames: 0,
+        posed: 0,
+        failures: 0,
+        trajectory: 0,
+    };
+    for (left, right, t_ns) in frames {
+        out.frames += 1;
+        match tracker.track(&left, &right, t_ns, None, ws) {
+            Ok(r) => {
+                d.u8(r.status as u8)
+                    .u8(u8::from(r.failure))
+                    .u8(u8::from(r.keyframe));
+                d.u32(r.counts.features)
+                    .u32(r.counts.stereo)
+                    .u32(r.counts.inliers);
+                out.failures += u32::from(r.failure);
+                if let Some(p) = r.cam_from_world {
+                    out.posed += 1;
+                    for v in p.rot.matrix().iter().chain(p.trans.iter()) {
+                        d.f32(*v);
+                    }
+                }
+            }
+            Err(_) => {
+                d.u8(0xee);
+            }
+        }
+    }
+    out.trajectory = d.value();
+    out
+}
+
+#[cfg(test)]
+mod tracking_tests {
+    use super::*;
+    use std::vec::Vec;
+
+    /// A textured plane 8 m ahead seen while the camera slides sideways: the right image is the
+    /// left shifted by the disparity, each frame shifts the view by 2 px.
+    fn pairs(n: usize) -> Vec<(Vec<u8>, Vec<u8>)> {
+        let (w, h) = (320usize, 240usize);
+        let big_w = w + 2 * n + 64;
+        let mut tex = std::vec![0u8; big_w * h];
+        test_pattern(&mut tex, big_w, h, 7);
+        let disparity = 12; // bf/z = 300·0.32/8
+        (0..n)
+            .map(|k| {
+                let crop = |x0: usize| {
+                    let mut v = Vec::with_capacity(w * h);
+                    for y in 0..h {
+                        v.extend_from_slice(&tex[y * big_w + x0..y * big_w + x0 + w]);
+                    }
+                    v
+                };
+                (crop(2 * k), crop(disparity + 2 * k))
+            })
+            .collect()
+    }
+
+    fn run(frames: &[(Vec<u8>, Vec<u8>)]) -> TrackingDigests {
+        let cam = StereoCamera::new(300.0f32, 300.0, 160.0, 120.0, 0.32).unwrap();
+        let mut t = std::boxed::Box::new(crate::preset::qvga::Tracker::empty(cam));
+        t.reconfigure(
+            cam,
+            crate::tracking::Config::for_features(crate::preset::qvga::MAX_FEATURES),
+        )
+        .unwrap();
+        let mut ws = std::boxed::Box::new(crate::preset::qvga::TrackerWorkspace::new());
+        let views = frames.iter().enumerate().map(|(k, (l, r))| {
+            (
+                ImageView::packed(l, 320, 240).unwrap(),
+                ImageView::packed(r, 320, 240).unwrap(),
+                k as i64 * 50_000_000,
+            )
+        });
+        tracking(&mut t, &mut ws, views)
+    }
+
+    #[test]
+    fn tracking_workload_is_repeatable_and_tracks() {
+        let frames = pairs(12);
+        let a = std::thread::Builder::new()
+            .stack_size(64 << 20)
+            .spawn({
+                let f = frames.clone();
+                move || run(&f)
+            })
+            .unwrap()
+            .join()
+            .unwrap();
+        let b = std::thread::Builder::new()
+            .stack_size(64 << 20)
+            .spawn(move || run(&frames))
+            .unwrap()
+            .join()
+            .unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.frames, 12);
+        assert_eq!(a.posed, 12, "{a:?}");
+        assert_eq!(a.failures, 0);
+        let mut s = std::string::String::new();
+        write_tracking(&mut s, &a).unwrap();
+        assert!(s.contains("digest.tracking = 0x"));
+    }
+}
