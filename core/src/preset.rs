@@ -274,4 +274,21 @@ mod tests {
         assert_eq!(kitti::COSTMAP_WIDTH, 156);
         assert_eq!(qvga::INFO.state_bytes(), qvga::STATE_BYTES);
     }
+
+    #[test]
+    fn tracker_workspace_is_the_listed_components() {
+        // The workspace holds exactly the parts listed under their own names (plus a small
+        // extraction config), so the audit counts it once.
+        use core::mem::size_of;
+        let listed = 2 * size_of::<qvga::Pyramid>()
+            + 2 * size_of::<qvga::Features>()
+            + size_of::<qvga::OrbScratch>()
+            + size_of::<qvga::StereoMatches>()
+            + size_of::<qvga::StereoScratch>()
+            + size_of::<qvga::WindowBa>();
+        let ws = size_of::<qvga::TrackerWorkspace>();
+        assert!(ws >= listed && ws - listed <= 64, "{ws} vs {listed}");
+        let t: usize = qvga::Tracker::MEMORY.iter().map(|c| c.1).sum();
+        assert_eq!(t, size_of::<qvga::Tracker>());
+    }
 }

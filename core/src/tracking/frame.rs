@@ -205,7 +205,7 @@ impl<const F: usize> Frame<F> {
                     if f.level < min_level || f.level > max_level {
                         continue;
                     }
-                    if (f.x - x).abs() > radius || (f.y - y).abs() > radius {
+                    if crate::math::abs(f.x - x) > radius || crate::math::abs(f.y - y) > radius {
                         continue;
                     }
                     visit(i, f);

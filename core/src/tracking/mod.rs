@@ -806,7 +806,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
                 if is_match(match_id[i]) {
                     return;
                 }
-                if f.has_depth() && (m.z - f.u_r).abs() > r {
+                if f.has_depth() && math::abs(m.z - f.u_r) > r {
                     return;
                 }
                 let dist = hamming(&mp.desc, &descs[i]);
@@ -887,7 +887,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
                 if is_match(match_id[i]) {
                     return;
                 }
-                if f.has_depth() && (m.z - f.u_r).abs() > r {
+                if f.has_depth() && math::abs(m.z - f.u_r) > r {
                     return;
                 }
                 let dist = hamming(&p.desc, &descs[i]);

@@ -215,28 +215,3 @@ fn map_capacity_is_respected_by_eviction() {
         }
     }
 }
-
-#[test]
-#[ignore]
-fn debug_print() {
-    let w = world(1, 6000);
-    let mut t: Box<T> = Box::new(T::new(cam(), Config::for_features(400)).unwrap());
-    let mut rng = Rng::new(1 ^ 0xabc);
-    for k in 0..40 {
-        let d = render(&mut t, &w, &truth(k), &mut rng, 0.05);
-        let r = t
-            .track_frame(&d, 1000 + k as i64, false, &mut NoProbe)
-            .unwrap();
-        let err = r.world_from_cam().map(|p| {
-            let e = (p.inverse() * truth(0).inverse() * truth(k)).log();
-            Vector3::new(e[0], e[1], e[2]).norm()
-        });
-        std::println!(
-            "{k} {:?} kf={} {:?} err={err:?}",
-            r.status,
-            r.keyframe,
-            r.counts
-        );
-    }
-    std::println!("{:?}", t.stats());
-}
