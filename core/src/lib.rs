@@ -22,13 +22,22 @@
 //! 7. [`workload`]: reference computations reduced to digests, run identically by the firmware,
 //!    the AArch64 probe and the x86 tests.
 //!
-//! Stages of the frame pipeline (ORB extraction, stereo matching, costmap inference, tracking,
-//! bundle adjustment) are added on top of these, each as its own module.
+//! ## The frame pipeline
 //!
-//! [`tracking`] is the frame step that ties them together: `Tracker::track(left, right, t_ns,
-//! costmap, workspace)` builds the pyramids, extracts ORB, matches stereo, tracks against the
-//! fixed-capacity map, decides keyframes, runs the window BA and reports the pose, status,
-//! counts and per-feature χ² (`preset::<p>::Tracker` / `TrackerWorkspace` are the sized types).
+//! 8. [`orb`]: ORB extraction (FAST-9 on a grid, per-level and per-cell budgets, optional costmap
+//!    guidance, intensity-centroid orientation, steered BRIEF) into a fixed-capacity
+//!    [`orb::Features`], with caller-owned [`orb::OrbScratch`].
+//! 9. [`stereo`]: ORB-SLAM2's stereo matching on rectified pairs: `u_r` and depth per left
+//!    keypoint. [`matcher`]: Hamming distance, best/second-best with the ratio test and the
+//!    rotation-consistency histogram, shared with tracking.
+//!
+//! 10. [`tracking`]: the frame step that ties them together: `Tracker::track(left, right, t_ns,
+//!     costmap, workspace)` builds the pyramids, extracts ORB, matches stereo, tracks against
+//!     the fixed-capacity map, decides keyframes, runs the window BA ([`ba`]) and reports the
+//!     pose, status, counts and per-feature χ² (`preset::<p>::Tracker` / `TrackerWorkspace`
+//!     are the sized types).
+//!
+//! Costmap inference is added on top as its own module.
 
 #![no_std]
 #![forbid(unsafe_code)]

@@ -2,7 +2,7 @@
 //!
 //! Clean test sequence 0 (a car on a street, first 150 frames ≈ 100 m): with the Vga preset no
 //! failure and translational RPE over 10 m ≤ 1 %; with the Qvga preset (400 features, 4 window
-//! keyframes, 768 map points: what fits the MCU) no failure and RPE ≤ 2.5 %. Challenging test
+//! keyframes, 720 map points: what fits the MCU) no failure and RPE ≤ 2.5 %. Challenging test
 //! sequence 0 (first 100 frames): the baseline's failures, MDBF and RPE are printed (the figures
 //! the introspective mode must beat) and must be finite and repeat bit-for-bit.
 //!

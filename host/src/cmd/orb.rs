@@ -21,6 +21,9 @@ pub struct Args {
     /// FAST threshold retried in cells where the first finds nothing (0: no retry).
     #[arg(long, default_value_t = ivslam_core::orb::FAST_MIN_THRESHOLD)]
     pub fast_min_threshold: u8,
+    /// Nominal grid cell side, px (8..=32).
+    #[arg(long, default_value_t = ivslam_core::orb::CELL_PX)]
+    pub cell_px: usize,
     /// Run the extraction (pyramid + features) this many times and print the median time.
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
@@ -46,7 +49,7 @@ pub fn run(a: &Args) -> Result<()> {
         max_features: a.nfeatures,
         fast_threshold: a.fast_threshold,
         fast_min_threshold: a.fast_min_threshold,
-        ..Config::new(a.nfeatures)
+        cell_px: a.cell_px,
     };
     let cm = match &a.costmap {
         Some(p) => Some(Costmap::load(p, img.width, img.height)?),
@@ -79,8 +82,8 @@ pub fn run(a: &Args) -> Result<()> {
     );
     for (l, ls) in s.levels.iter().enumerate().filter(|(_, ls)| ls.cells > 0) {
         println!(
-            "  level {l}: budget {:>5}  kept {:>5}  corners {:>6}  cells {:>4} ({} at the low threshold)",
-            ls.budget, ls.kept, ls.corners, ls.cells, ls.fallback_cells
+            "  level {l}: budget {:>5}  kept {:>5}  corners {:>6}  cells {:>4} ({} retried at the low threshold, {} retries skipped)",
+            ls.budget, ls.kept, ls.corners, ls.cells, ls.fallback_cells, ls.fallback_skipped
         );
     }
     println!("median extraction time: {med:.3} ms over {n} runs (pyramid + features, one thread)");
