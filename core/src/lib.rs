@@ -31,7 +31,9 @@
 //!    keypoint. [`matcher`]: Hamming distance, best/second-best with the ratio test and the
 //!    rotation-consistency histogram, shared with tracking.
 //!
-//! 10. [`tracking`]: the frame step that ties them together: `Tracker::track(left, right, t_ns,
+//! 10. [`ba`]: bundle adjustment — pose-only optimisation and the sliding-window BA (Schur
+//!     complement, fixed memory), both with IV-SLAM's per-observation Huber threshold.
+//! 11. [`tracking`]: the frame step that ties them together: `Tracker::track(left, right, t_ns,
 //!     costmap, workspace)` builds the pyramids, extracts ORB, matches stereo, tracks against
 //!     the fixed-capacity map, decides keyframes, runs the window BA ([`ba`]) and reports the
 //!     pose, status, counts and per-feature χ² (`preset::<p>::Tracker` / `TrackerWorkspace`
