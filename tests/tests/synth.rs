@@ -8,6 +8,9 @@ use ivslam_host::synth::{self, Resolution, Sequence, SequenceId, Split, Suite};
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 
+#[path = "support/matcher.rs"]
+mod matcher;
+
 fn tmp(name: &str) -> PathBuf {
     let p = std::env::temp_dir().join(format!("ivslam-synth-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&p);
@@ -73,6 +76,42 @@ fn same_seed_gives_the_same_bytes() {
     assert!((gt[2].1.trans - rel.trans).norm() < 1e-9);
     let fr = ds.frame(1).unwrap();
     assert_eq!(fr.left.dimensions(), (320, 240));
+    // Rendered on demand through the dataset interface: the same images and poses.
+    let live = dataset::open("synth:challenging/train/2/qvga@3").unwrap();
+    assert_eq!(live.frame(1).unwrap().left, fr.left);
+    let (gl, gf) = (
+        live.ground_truth_trajectory().unwrap(),
+        ds.ground_truth_trajectory().unwrap(),
+    );
+    assert_eq!(gl.len(), gf.len());
+    for (a, b) in gl.poses.iter().zip(&gf.poses) {
+        assert!(
+            (a.r - b.r).norm() < 1e-12 && (a.t - b.t).norm() < 1e-12,
+            "poses.txt differs"
+        );
+    }
+    let e = format!("{:#}", dataset::open("synth:clean/train/25").err().unwrap());
+    assert!(e.contains("out of range"), "{e}");
+    // The written depth and labels are the rendered ones (16-bit PNG, metres × 256).
+    let f1 = render::render_frame(&seq, 1);
+    assert_eq!(fr.left.as_raw(), &f1.left.image);
+    assert_eq!(fr.right.as_raw(), &f1.right.image);
+    let depth = image::open(a.join("depth/000001.png")).unwrap().to_luma16();
+    let expect: Vec<u16> = f1
+        .left
+        .depth
+        .iter()
+        .map(|&d| synth::depth_to_u16(d))
+        .collect();
+    assert_eq!(depth.as_raw(), &expect);
+    assert!(
+        expect.iter().any(|&d| d > 0) && expect.contains(&0),
+        "ground and sky"
+    );
+    let labels = image::open(a.join("challenge/000001.png"))
+        .unwrap()
+        .to_luma8();
+    assert_eq!(labels.as_raw(), &f1.left.label);
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);
 }
@@ -107,61 +146,67 @@ fn ground_depth(seq: &Sequence, i: usize, u: u32, v: u32) -> Option<f64> {
 
 #[test]
 fn mask_pixels_have_the_depth_of_what_produced_them() {
-    // Challenging/train/2 (car): dynamic 0.93, shadow 0.80, reflection 0.84.
-    let id = SequenceId::new(Suite::Challenging, Split::Train, 2).unwrap();
-    let seq = Sequence::generate(id, Resolution::Qvga, Some(300)).unwrap();
-    assert!(
-        seq.challenges.dynamic > 0.0
-            && seq.challenges.shadow > 0.0
-            && seq.challenges.reflection > 0.0
-    );
+    // Challenging/train/2 (car): dynamic, shadow, reflection; /1 (robot): glare, low texture,
+    // repetitive texture too; /11 (robot): lens flare from the lamps; /18 (car): low texture.
     let mut count = [0usize; 8];
-    for i in (0..300).step_by(15) {
-        let f = render::render_frame(&seq, i);
-        let w = f.left.width;
-        for (k, &l) in f.left.label.iter().enumerate() {
-            let (u, v) = (k as u32 % w, k as u32 / w);
-            let depth = f.left.depth[k] as f64;
-            count[l as usize] += 1;
-            match l {
-                x if x == Label::Dynamic as u8 => {
-                    let (hit, zc, cam, dyns) = probe_left(&seq, i, u, v);
-                    let (t, _) = dynamic_distance(&cam, &dyns, u, v)
-                        .expect("dynamic pixel's ray hits a dynamic object");
-                    assert!(
-                        matches!(hit.map(|h| h.what), Some(HitKind::Dynamic(_))),
-                        "frame {i} ({u},{v})"
-                    );
-                    assert!(
-                        ((t * zc) as f64 - depth).abs() < 1e-4 * depth.max(1.0),
-                        "frame {i} ({u},{v}): {depth} vs {}",
-                        t * zc
-                    );
+    for index in [2, 1, 11, 18] {
+        let id = SequenceId::new(Suite::Challenging, Split::Train, index).unwrap();
+        let seq = Sequence::generate(id, Resolution::Qvga, Some(300)).unwrap();
+        for i in (0..300).step_by(30) {
+            let f = render::render_frame(&seq, i);
+            let w = f.left.width;
+            for (k, &l) in f.left.label.iter().enumerate() {
+                let (u, v) = (k as u32 % w, k as u32 / w);
+                let depth = f.left.depth[k] as f64;
+                count[l as usize] += 1;
+                match l {
+                    x if x == Label::Dynamic as u8 => {
+                        let (hit, zc, cam, dyns) = probe_left(&seq, i, u, v);
+                        let (t, _) = dynamic_distance(&cam, &dyns, u, v)
+                            .expect("dynamic pixel's ray hits a dynamic object");
+                        assert!(
+                            matches!(hit.map(|h| h.what), Some(HitKind::Dynamic(_))),
+                            "frame {i} ({u},{v})"
+                        );
+                        assert!(
+                            ((t * zc) as f64 - depth).abs() < 1e-4 * depth.max(1.0),
+                            "frame {i} ({u},{v}): {depth} vs {}",
+                            t * zc
+                        );
+                    }
+                    x if x == Label::Shadow as u8
+                        || x == Label::Reflection as u8
+                        || x == Label::Glare as u8 =>
+                    {
+                        let g = ground_depth(&seq, i, u, v)
+                            .expect("floor label on a ray that misses the floor");
+                        assert!(
+                            (g - depth).abs() < 1e-3 * g,
+                            "frame {i} ({u},{v}) label {l}: depth {depth} vs floor {g}"
+                        );
+                    }
+                    x if x == Label::LowTexture as u8 || x == Label::Repetitive as u8 => {
+                        let (hit, _, _, _) = probe_left(&seq, i, u, v);
+                        let h = hit.expect("texture label on sky");
+                        assert_eq!(h.label as u8, l);
+                    }
+                    _ => {}
                 }
-                x if x == Label::Shadow as u8
-                    || x == Label::Reflection as u8
-                    || x == Label::Glare as u8 =>
-                {
-                    let g = ground_depth(&seq, i, u, v)
-                        .expect("floor label on a ray that misses the floor");
-                    assert!(
-                        (g - depth).abs() < 1e-3 * g,
-                        "frame {i} ({u},{v}) label {l}: depth {depth} vs floor {g}"
-                    );
-                }
-                x if x == Label::LowTexture as u8 || x == Label::Repetitive as u8 => {
-                    let (hit, _, _, _) = probe_left(&seq, i, u, v);
-                    let h = hit.expect("texture label on sky");
-                    assert_eq!(h.label as u8, l);
-                }
-                _ => {}
             }
         }
     }
-    eprintln!("labelled pixels over 20 frames: {count:?}");
-    for l in [Label::Dynamic, Label::Shadow, Label::Reflection] {
+    eprintln!("labelled pixels over 4 x 10 frames: {count:?}");
+    for l in [
+        Label::Dynamic,
+        Label::Shadow,
+        Label::Reflection,
+        Label::Glare,
+        Label::Flare,
+        Label::LowTexture,
+        Label::Repetitive,
+    ] {
         assert!(
-            count[l as usize] > 500,
+            count[l as usize] > 200,
             "too few {l:?} pixels ({}) to test",
             count[l as usize]
         );
@@ -186,5 +231,96 @@ fn clean_suite_has_no_challenge_pixels_and_rich_texture() {
         }
         let mean = g as f64 / (img.len() - f.left.height as usize) as f64;
         assert!(mean > 4.0, "sequence {index}: mean |dI/dx| = {mean}");
+    }
+}
+
+/// Minimum corner score for the synthetic images (Shi–Tomasi, squared grey-level gradients).
+const SYNTH_CORNER_MIN_SCORE: f64 = 1000.0;
+/// Minimum ZNCC of an accepted match.
+const SYNTH_MIN_ZNCC: f64 = 0.9;
+
+fn gray(v: &render::View) -> image::GrayImage {
+    image::GrayImage::from_raw(v.width, v.height, v.image.clone()).unwrap()
+}
+
+/// The images agree with the ground truth: a corner's stereo match lies at the disparity
+/// f·b/z of its depth on the same row, and its match in the next frame lies where the
+/// ground-truth motion and the depth put it. Also a trackability check: at least half the corners
+/// are found again in the next frame by a rigid patch.
+#[test]
+fn images_agree_with_depth_calibration_and_poses() {
+    for index in [0, 1] {
+        let id = SequenceId::new(Suite::Clean, Split::Train, index).unwrap();
+        let seq = Sequence::generate(id, Resolution::Qvga, Some(40)).unwrap();
+        let k = 30;
+        let (f0, f1) = (
+            render::render_frame(&seq, k),
+            render::render_frame(&seq, k + 1),
+        );
+        let (l0, r0, l1) = (gray(&f0.left), gray(&f0.right), gray(&f1.left));
+        let cam = &seq.camera;
+        let cam1_from_cam0 = f1.world_from_left.inverse() * f0.world_from_left;
+        let (mut sx, mut sy, mut tx, mut ty) = (vec![], vec![], vec![], vec![]);
+        let mut with_depth = 0;
+        for (x, y) in matcher::corners(&l0, SYNTH_CORNER_MIN_SCORE) {
+            let z = f0.left.depth[(y as u32 * f0.left.width + x as u32) as usize] as f64;
+            if z <= 0.0 {
+                continue;
+            }
+            with_depth += 1;
+            let xr = x as f64 - cam.bf() / z;
+            let xi = xr.round() as i32;
+            if let Some((s, mx, my)) =
+                matcher::best_match(&l0, &r0, x, y, xi - 3..=xi + 3, y - 2..=y + 2)
+            {
+                if s >= SYNTH_MIN_ZNCC {
+                    sx.push(mx - xr);
+                    sy.push(my - y as f64);
+                }
+            }
+            let p0 = cam.unproject(&nalgebra::Vector2::new(x as f64, y as f64), z);
+            let Some(uv) = cam.project(&cam1_from_cam0.act(&p0)) else {
+                continue;
+            };
+            let (ui, vi) = (uv.x.round() as i32, uv.y.round() as i32);
+            if let Some((s, mx, my)) =
+                matcher::best_match(&l0, &l1, x, y, ui - 4..=ui + 4, vi - 4..=vi + 4)
+            {
+                if s >= SYNTH_MIN_ZNCC {
+                    tx.push(mx - uv.x);
+                    ty.push(my - uv.y);
+                }
+            }
+        }
+        let med = |v: &[f64]| matcher::median_abs(v);
+        eprintln!(
+            "clean/train/{index}: {with_depth} corners with depth; stereo {} matches, median |dx| {:.3} |dy| {:.3} px; next frame {} tracked, median |dx| {:.3} |dy| {:.3} px",
+            sx.len(),
+            med(&sx),
+            med(&sy),
+            tx.len(),
+            med(&tx),
+            med(&ty)
+        );
+        assert!(with_depth >= 100, "too few corners ({with_depth})");
+        assert!(
+            sx.len() * 10 >= with_depth * 7,
+            "stereo matches {} of {with_depth}",
+            sx.len()
+        );
+        // A rigid 11×11 patch at ZNCC ≥ 0.9 (perspective changes at 0.75 m/frame, occlusion edges).
+        assert!(
+            tx.len() * 2 >= with_depth,
+            "tracked {} of {with_depth}",
+            tx.len()
+        );
+        assert!(
+            med(&sx) < 0.5 && med(&sy) < 0.5,
+            "stereo disagrees with depth / calibration"
+        );
+        assert!(
+            med(&tx) < 0.5 && med(&ty) < 0.5,
+            "motion disagrees with poses / depth"
+        );
     }
 }

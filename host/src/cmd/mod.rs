@@ -6,4 +6,5 @@ pub mod demo;
 pub mod orb;
 pub mod replay;
 pub mod stereo;
+pub mod eval;
 pub mod synth;
