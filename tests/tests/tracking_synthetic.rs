@@ -1,23 +1,27 @@
 //! Accuracy of the stereo tracker on the synthetic world (no external data needed).
 //!
-//! Clean test sequence 0 (a car on a street, first 150 frames ≈ 100 m): with the Vga preset no
-//! failure and translational RPE over 10 m ≤ 1 %; with the Qvga preset (400 features, 4 window
-//! keyframes, 720 map points: what fits the MCU) no failure and RPE ≤ 2.5 %. Challenging test
+//! Clean test sequence 0 (a car on a street, first 150 frames ≈ 100 m): rendered at KITTI
+//! resolution with the Kitti preset, no failure and translational RPE over 10 m ≤ 1 %; rendered
+//! at QVGA with the Qvga preset (400 features, 4 window keyframes, 720 map points: what fits the
+//! MCU), no failure and RPE ≤ 2.5 % (a regression bound: QVGA's 228 px focal length and the
+//! small map cost accuracy). Challenging test
 //! sequence 0 (first 100 frames): the baseline's failures, MDBF and RPE are printed (the figures
 //! the introspective mode must beat) and must be finite and repeat bit-for-bit.
 //!
-//! Rendering dominates the run time (≈ 0.75 s per QVGA frame on 2 cores), so sequences are
-//! short and cached under the temp folder by (suite, index, frames): the renderer is
-//! deterministic, so a cached copy is the same bytes.
+//! Rendering dominates the run time (≈ 25 s for 150 KITTI-size frames on 2 cores), so sequences
+//! are short and cached under the temp folder by (suite, index, frames, resolution). The renderer is
+//! deterministic, but a cached copy predates any change to it: delete the cache folder after
+//! changing the renderer (CI starts without one).
 
 use ivslam_host::dataset;
 use ivslam_host::replay::{self, Options, Summary};
 use ivslam_host::synth::{self, Resolution, SequenceId, Split, Suite};
 use std::path::PathBuf;
 
-fn rendered(suite: Suite, index: usize, frames: usize) -> PathBuf {
+fn rendered(suite: Suite, index: usize, frames: usize, res: Resolution) -> PathBuf {
     let dir = std::env::temp_dir().join(format!(
-        "ivslam-synth-cache/{suite:?}-test-{index}-{frames}-qvga"
+        "ivslam-synth-cache-{}/{suite:?}-test-{index}-{frames}-{res:?}",
+        env!("CARGO_PKG_VERSION")
     ));
     if dir.join("poses.txt").is_file() && dir.join("image_1").is_dir() {
         let n = std::fs::read_dir(dir.join("image_1")).map_or(0, |d| d.count());
@@ -27,7 +31,7 @@ fn rendered(suite: Suite, index: usize, frames: usize) -> PathBuf {
     }
     let _ = std::fs::remove_dir_all(&dir);
     let id = SequenceId::new(suite, Split::Test, index).unwrap();
-    let seq = synth::Sequence::generate(id, Resolution::Qvga, Some(frames)).unwrap();
+    let seq = synth::Sequence::generate(id, res, Some(frames)).unwrap();
     synth::write_sequence(&seq, &dir, false).unwrap();
     dir
 }
@@ -54,8 +58,8 @@ fn run(dir: &std::path::Path, preset: &str, name: &str) -> Summary {
 
 #[test]
 fn clean_street_no_failure_and_rpe_within_1_percent() {
-    let dir = rendered(Suite::Clean, 0, 150);
-    let s = run(&dir, "vga", "clean-vga");
+    let dir = rendered(Suite::Clean, 0, 150, Resolution::Kitti);
+    let s = run(&dir, "kitti", "clean-kitti");
     assert_eq!(s.failures, 0);
     assert_eq!(s.posed, s.frames);
     let m = s
@@ -65,6 +69,7 @@ fn clean_street_no_failure_and_rpe_within_1_percent() {
     assert_eq!(m.delta, 10.0);
     assert!(m.rpe_trans_pct <= 1.0, "RPE {:.3} %", m.rpe_trans_pct);
 
+    let dir = rendered(Suite::Clean, 0, 150, Resolution::Qvga);
     let q = run(&dir, "qvga", "clean-qvga");
     assert_eq!(q.failures, 0);
     let mq = q.metrics.as_ref().unwrap();
@@ -77,7 +82,7 @@ fn clean_street_no_failure_and_rpe_within_1_percent() {
 
 #[test]
 fn challenging_street_is_reported_and_repeats() {
-    let dir = rendered(Suite::Challenging, 0, 100);
+    let dir = rendered(Suite::Challenging, 0, 100, Resolution::Qvga);
     for preset in ["qvga", "vga"] {
         let a = run(&dir, preset, &format!("hard-{preset}"));
         let m = a.metrics.as_ref().expect("ground truth");

@@ -3,8 +3,8 @@
 pub mod audit;
 pub mod ba;
 pub mod demo;
+pub mod eval;
 pub mod orb;
 pub mod replay;
 pub mod stereo;
-pub mod eval;
 pub mod synth;
