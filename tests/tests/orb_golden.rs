@@ -9,7 +9,12 @@ fn orb_report() -> String {
     let img = ivslam_core::pgm::parse(&bytes).expect("reference PGM");
     ws.pyramid.build(&img, 8, 1.2).expect("pyramid");
     let (digest, n) = ivslam_core::workload::orb_digest(&mut ws).expect("ORB workload");
-    assert!(n >= 450, "only {n} features on the reference pattern");
+    // At least 90 % of the Qvga budget (the pattern is textured everywhere).
+    let budget = ivslam_core::workload::ORB_WORKLOAD_FEATURES;
+    assert!(
+        n >= budget * 9 / 10,
+        "only {n} of {budget} features on the reference pattern"
+    );
     // Also the first features in text, so a golden diff shows what changed.
     let mut s = format!("orb.features = {n}\ndigest.orb = {digest:#018x}\n");
     for (k, d) in ws
