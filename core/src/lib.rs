@@ -34,9 +34,11 @@
 //!     rotation-consistency histogram, shared with tracking.
 //! 11. [`ba`]: bundle adjustment — pose-only optimisation for tracking and the sliding-window BA
 //!     (Schur complement, fixed memory), both with IV-SLAM's per-observation Huber threshold.
-//! 12. [`tracking`]: the stereo tracker that joins them: initialisation, constant-velocity
-//!     prediction, projection matching, pose-only BA, keyframes, the window BA, the fixed-capacity
-//!     map, and failure → re-initialisation.
+//! 12. [`tracking`]: the frame step that ties them together: `Tracker::track(left, right, t_ns,
+//!     costmap, workspace)` builds the pyramids, extracts ORB, matches stereo, tracks against
+//!     the fixed-capacity map, decides keyframes, runs the window BA ([`ba`]) and reports the
+//!     pose, status, counts and per-feature χ² (`preset::<p>::Tracker` / `TrackerWorkspace`
+//!     are the sized types).
 
 #![no_std]
 #![forbid(unsafe_code)]

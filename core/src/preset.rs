@@ -8,7 +8,7 @@
 //!
 //! | preset | image | target | features | window | map points |
 //! |---|---|---|---|---|---|
-//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 400 | 4 | 800 |
+//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 400 | 4 | 720 |
 //! | `Vga` | 640×480 | Cortex-A | 1200 | 7 | 5000 |
 //! | `Kitti` | 1241×376 | Cortex-A | 2000 | 10 | 10000 |
 //!
@@ -16,7 +16,7 @@
 //! assertion checks that the state plus the reserved stack fits the 1 MiB budget.
 //!
 //! `Qvga` was 500 features / 5 keyframes / 1500 points; with the tracker and the window BA in
-//! the state that came to 1.18 MiB, so it is 400 / 4 / 800 (the map holds two keyframes' worth
+//! the state that came to 1.18 MiB, so it is 400 / 4 / 720 (the map holds two keyframes' worth
 //! of stereo points per window keyframe). The two 8-level pyramids (465 KiB) dominate.
 
 use crate::pyramid::{self, MAX_LEVELS};
@@ -190,6 +190,18 @@ macro_rules! define_preset {
             /// The stereo tracker sized by this preset.
             pub type Tracker =
                 crate::tracking::Tracker<MAX_FEATURES, MAX_MAP_POINTS, WINDOW_KEYFRAMES>;
+            /// The tracker's buffers outside [`Tracker`]: pyramids, features, ORB and stereo
+            /// scratch and the window BA (the components listed under those names).
+            pub type TrackerWorkspace = crate::tracking::Workspace<
+                PYRAMID_BYTES,
+                PIXELS,
+                WIDTH,
+                ORB_CANDIDATES,
+                MAX_FEATURES,
+                BA_KEYFRAMES,
+                BA_POINTS,
+                MAX_OBSERVATIONS,
+            >;
 
             /// The state's parts and their sizes.
             pub const COMPONENTS: &[Component] = &[
@@ -276,5 +288,22 @@ mod tests {
         assert!(!qvga::INFO.accepts(321, 240));
         assert_eq!(kitti::COSTMAP_WIDTH, 156);
         assert_eq!(qvga::INFO.state_bytes(), qvga::STATE_BYTES);
+    }
+
+    #[test]
+    fn tracker_workspace_is_the_listed_components() {
+        // The workspace holds exactly the parts listed under their own names (plus a small
+        // extraction config), so the audit counts it once.
+        use core::mem::size_of;
+        let listed = 2 * size_of::<qvga::Pyramid>()
+            + 2 * size_of::<qvga::Features>()
+            + size_of::<qvga::OrbScratch>()
+            + size_of::<qvga::StereoMatches>()
+            + size_of::<qvga::StereoScratch>()
+            + size_of::<qvga::WindowBa>();
+        let ws = size_of::<qvga::TrackerWorkspace>();
+        assert!(ws >= listed && ws - listed <= 64, "{ws} vs {listed}");
+        let t: usize = qvga::Tracker::MEMORY.iter().map(|c| c.1).sum();
+        assert_eq!(t, size_of::<qvga::Tracker>());
     }
 }

@@ -7,11 +7,12 @@
 //! `$IVSLAM_DATA` (default `../shared/data`); without the data, the core's test pattern at the
 //! same sizes stands in (and the bench names say so).
 
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion};
 use ivslam_core::camera::StereoCamera;
 use ivslam_core::orb::Config;
 use ivslam_core::stereo;
 use ivslam_host::frontend::{load_gray, Extractor, Gray, StereoBuffers};
+use std::hint::black_box;
 use std::path::PathBuf;
 
 fn data_dir() -> PathBuf {

@@ -11,10 +11,10 @@
 
 pub mod ba;
 pub mod cmd;
-pub mod frontend;
-pub mod replay;
 pub mod dataset;
 pub mod eval;
+pub mod frontend;
 pub mod model;
+pub mod replay;
 pub mod stack;
 pub mod synth;

@@ -27,10 +27,14 @@ enum Command {
     /// time and the accuracy against the file's ground truth. host/benches/ba_vs_ceres.sh runs
     /// it beside Ceres on the same file.
     Ba(cmd::ba::Args),
+    /// Render a short clean and a short challenging synthetic sequence, replay both, print the metrics.
+    Demo(cmd::demo::Args),
     /// Extract ORB features from one image (timed); write them as CSV or draw them.
     Orb(cmd::orb::Args),
     /// Match ORB features between a rectified stereo pair (timed); write u_r and depth per match.
     Stereo(cmd::stereo::Args),
+    /// Run the stereo tracker over a dataset; write trajectory, per-frame CSVs, metrics and plots.
+    Replay(cmd::replay::Args),
     /// Render a sequence of the synthetic stereo world (KITTI layout, depth, challenge masks).
     ///
     /// Writes image_0/, image_1/ (rectified grey stereo), times.txt, calib.txt (P0/P1), poses.txt
@@ -63,8 +67,10 @@ fn main() {
     let result = match &cli.command {
         Command::Audit(a) => cmd::audit::run(a),
         Command::Ba(a) => cmd::ba::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
         Command::Orb(a) => cmd::orb::run(a),
         Command::Stereo(a) => cmd::stereo::run(a),
+        Command::Replay(a) => cmd::replay::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::Eval(a) => cmd::eval::run(a),
         Command::Export(a) => cmd::export::run(a),

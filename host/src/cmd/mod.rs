@@ -2,10 +2,12 @@
 
 pub mod audit;
 pub mod ba;
-pub mod orb;
-pub mod stereo;
-pub mod eval;
-pub mod synth;
 pub mod costmap;
+pub mod demo;
+pub mod eval;
 pub mod export;
+pub mod orb;
 pub mod reference_model;
+pub mod replay;
+pub mod stereo;
+pub mod synth;
