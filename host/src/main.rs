@@ -62,7 +62,28 @@ enum Command {
     ReferenceModel(cmd::reference_model::Args),
 }
 
+/// The x86-64 build targets x86-64-v3 (`.cargo/config.toml`); on an older CPU, say so instead of
+/// dying of an illegal instruction somewhere later.
+#[cfg(target_arch = "x86_64")]
+#[inline(never)]
+fn check_cpu() {
+    if !(std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+        && std::arch::is_x86_feature_detected!("bmi2"))
+    {
+        eprintln!(
+            "error: this build of ivslam needs an x86-64-v3 CPU (AVX2, FMA, BMI2); rebuild for \
+             this one with RUSTFLAGS=\"-C target-cpu=native\" cargo build --release -p ivslam-host"
+        );
+        std::process::exit(2);
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn check_cpu() {}
+
 fn main() {
+    check_cpu();
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Audit(a) => cmd::audit::run(a),
