@@ -8,6 +8,12 @@
 //! sequence 0 (first 100 frames): the baseline's failures, MDBF and RPE are printed (the figures
 //! the introspective mode must beat) and must be finite and repeat bit-for-bit.
 //!
+//! The whole test split (six sequences: streets 0, 2, 4 and rooms 1, 3, 5), first
+//! [`SPLIT_FRAMES`] frames of each at QVGA with the Qvga preset: on the clean suite no sequence
+//! may fail and each RPE stays within its regression bound; on the challenging suite the
+//! baseline's per-sequence failures, MDBF and RPE are printed as a table (the introspective mode's
+//! yardstick), must be finite, and most frames must be posed.
+//!
 //! Rendering dominates the run time (≈ 25 s for 150 KITTI-size frames on 2 cores), so sequences
 //! are short and cached under the temp folder by (suite, index, frames, resolution). The renderer is
 //! deterministic, but a cached copy predates any change to it: delete the cache folder after
@@ -37,6 +43,15 @@ fn rendered(suite: Suite, index: usize, frames: usize, res: Resolution) -> PathB
 }
 
 fn run(dir: &std::path::Path, preset: &str, name: &str) -> Summary {
+    run_with(dir, preset, name, None)
+}
+
+fn run_with(
+    dir: &std::path::Path,
+    preset: &str,
+    name: &str,
+    rpe_delta: Option<ivslam_host::eval::Delta>,
+) -> Summary {
     let seq = dataset::open(&format!("kitti:{}", dir.display())).unwrap();
     let out = std::env::temp_dir().join(format!("ivslam-test-{}-{name}", std::process::id()));
     let s = replay::replay(
@@ -47,7 +62,7 @@ fn run(dir: &std::path::Path, preset: &str, name: &str) -> Summary {
             records: false,
             progress: false,
             max_frames: None,
-            rpe_delta: None,
+            rpe_delta,
         },
     )
     .unwrap();
@@ -99,5 +114,76 @@ fn challenging_street_is_reported_and_repeats() {
         );
         let b = run(&dir, preset, &format!("hard-{preset}-again"));
         assert_eq!(a.trajectory_digest, b.trajectory_digest);
+    }
+}
+
+/// Frames of each test-split sequence replayed by the split tests (QVGA renders in ≈ 0.06 s
+/// clean and ≈ 0.15 s challenging per frame on one core).
+const SPLIT_FRAMES: usize = 200;
+
+/// Regression bounds on the Qvga preset's translational RPE per clean test sequence, %: the
+/// figures measured on the first 200 frames (streets 10 m pairs, rooms 1 m pairs: 2.67, 3.25,
+/// 3.13, 1.82, 3.35, 2.45 % on 2026-12-12), plus 20 %.
+/// The ≤ 1 % target is met at KITTI resolution (`clean_street_no_failure_and_rpe_within_1_percent`);
+/// QVGA's 228 px focal length and the MCU-sized map cost about 2×.
+const CLEAN_SPLIT_RPE_BOUND_PCT: [f64; 6] = [3.3, 3.9, 3.8, 2.2, 4.1, 3.0];
+
+fn split_table(suite: Suite) -> Vec<Summary> {
+    let mut rows = Vec::new();
+    for index in 0..synth::TEST_SEQUENCES {
+        let dir = rendered(suite, index, SPLIT_FRAMES, Resolution::Qvga);
+        // Streets: 10 m pairs (KITTI's shortest); rooms: 1 m pairs (EuRoC's protocol), fixed
+        // so that a prefix just under 5 m does not switch to frame pairs.
+        let delta = if index.is_multiple_of(2) { 10.0 } else { 1.0 };
+        rows.push(run_with(
+            &dir,
+            "qvga",
+            &format!("{suite:?}-split-{index}"),
+            Some(ivslam_host::eval::Delta::Meters(delta)),
+        ));
+    }
+    eprintln!("{suite:?} test split, first {SPLIT_FRAMES} frames, qvga:");
+    eprintln!("seq  frames posed fails  dist[m]  MDBF[m]  RPE_t[%]  ATE[m]");
+    for (i, s) in rows.iter().enumerate() {
+        let m = s
+            .metrics
+            .as_ref()
+            .expect("synthetic sequences have ground truth");
+        eprintln!(
+            "{i:>3} {:>7} {:>5} {:>5} {:>8.1} {:>8.1} {:>9.3} {:>7.3}",
+            s.frames, s.posed, s.failures, m.length_m, m.mdbf_m, m.rpe_trans_pct, m.ape_se3_rmse_m
+        );
+    }
+    rows
+}
+
+#[test]
+fn clean_test_split_has_no_failure_at_qvga() {
+    let rows = split_table(Suite::Clean);
+    for (i, s) in rows.iter().enumerate() {
+        assert_eq!(s.failures, 0, "clean test {i} failed");
+        assert_eq!(s.posed, s.frames, "clean test {i}");
+        let rpe = s.metrics.as_ref().unwrap().rpe_trans_pct;
+        assert!(
+            rpe <= CLEAN_SPLIT_RPE_BOUND_PCT[i],
+            "clean test {i}: RPE {rpe:.3} % above its bound {} %",
+            CLEAN_SPLIT_RPE_BOUND_PCT[i]
+        );
+    }
+}
+
+#[test]
+fn challenging_test_split_is_reported() {
+    let rows = split_table(Suite::Challenging);
+    for (i, s) in rows.iter().enumerate() {
+        let m = s.metrics.as_ref().unwrap();
+        assert!(m.rpe_trans_pct.is_finite(), "challenging test {i}");
+        assert!(m.mdbf_m > 0.0, "challenging test {i}");
+        assert!(
+            s.posed > s.frames / 2,
+            "challenging test {i}: {} of {} posed",
+            s.posed,
+            s.frames
+        );
     }
 }
