@@ -48,6 +48,19 @@ pub struct StereoCamera<T: Real> {
     baseline_m: T,
 }
 
+impl StereoCamera<f32> {
+    /// A valid placeholder (unit focal lengths and baseline, principal point at the origin) as
+    /// a `const`, for a `static` tracker (`Tracker::empty`) that a firmware reconfigures with
+    /// the real camera at run time.
+    pub const PLACEHOLDER: Self = Self {
+        fx: 1.0,
+        fy: 1.0,
+        cx: 0.0,
+        cy: 0.0,
+        baseline_m: 1.0,
+    };
+}
+
 impl<T: Real> StereoCamera<T> {
     /// A camera after validating every parameter.
     pub fn new(fx: T, fy: T, cx: T, cy: T, baseline_m: T) -> Result<Self, CameraError> {

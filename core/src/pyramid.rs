@@ -216,6 +216,62 @@ impl<const BYTES: usize> Pyramid<BYTES> {
         self.built = 0;
         let scales = Scales::checked(levels, scale)?;
         let (w, h) = (src.width(), src.height());
+        self.layout(w, h, levels, scale)?;
+        // Level 0: copy.
+        for y in 0..h {
+            self.data[y * w..(y + 1) * w].copy_from_slice(src.row(y));
+        }
+        self.build_upper(levels, scales);
+        Ok(())
+    }
+
+    /// The buffer of a `width × height` level 0 (packed rows), for writing an image straight
+    /// into the pyramid: a board reads its camera frame here and then calls
+    /// [`Pyramid::build_in_place`], needing no separate image buffer. Empties the pyramid.
+    pub fn level0_mut(&mut self, width: usize, height: usize) -> Result<&mut [u8], PyramidError> {
+        self.built = 0;
+        let n = width.checked_mul(height).filter(|&n| n <= BYTES && n > 0);
+        match n {
+            Some(n) if width <= MAX_IMAGE_WIDTH => Ok(&mut self.data[..n]),
+            _ if width == 0 || height == 0 => Err(PyramidError::Image(ImageError::Empty)),
+            _ => Err(PyramidError::Image(ImageError::TooLarge {
+                width,
+                height,
+                capacity: BYTES,
+            })),
+        }
+    }
+
+    /// Builds `levels` levels of factor `scale` over the `width × height` level 0 already
+    /// written through [`Pyramid::level0_mut`]. The result is bit-identical to
+    /// [`Pyramid::build`] of the same image (both run the same code after level 0).
+    ///
+    /// On error the pyramid is left empty.
+    pub fn build_in_place(
+        &mut self,
+        width: usize,
+        height: usize,
+        levels: usize,
+        scale: f32,
+    ) -> Result<(), PyramidError> {
+        self.built = 0;
+        let scales = Scales::checked(levels, scale)?;
+        if width == 0 || height == 0 {
+            return Err(PyramidError::Image(ImageError::Empty));
+        }
+        self.layout(width, height, levels, scale)?;
+        self.build_upper(levels, scales);
+        Ok(())
+    }
+
+    /// Checks that a `w × h` image of `levels` levels fits and records the level layout.
+    fn layout(
+        &mut self,
+        w: usize,
+        h: usize,
+        levels: usize,
+        scale: f32,
+    ) -> Result<(), PyramidError> {
         let needed = pyramid_bytes(w, h, levels, scale);
         if w > MAX_IMAGE_WIDTH || needed > BYTES {
             return Err(PyramidError::Image(ImageError::TooLarge {
@@ -234,10 +290,11 @@ impl<const BYTES: usize> Pyramid<BYTES> {
             };
             offset += lw * lh;
         }
-        // Level 0: copy.
-        for y in 0..h {
-            self.data[y * w..(y + 1) * w].copy_from_slice(src.row(y));
-        }
+        Ok(())
+    }
+
+    /// Levels 1.. from level 0 (layout recorded by [`Pyramid::layout`]).
+    fn build_upper(&mut self, levels: usize, scales: Scales) {
         for l in 1..levels {
             let prev = self.levels[l - 1];
             let cur = self.levels[l];
@@ -255,7 +312,6 @@ impl<const BYTES: usize> Pyramid<BYTES> {
         }
         self.scales = scales;
         self.built = levels;
-        Ok(())
     }
 
     /// Number of built levels (0 before a successful [`Pyramid::build`]).
@@ -375,6 +431,30 @@ mod tests {
             }
         }
         assert!(p.level(8).is_none());
+    }
+
+    #[test]
+    fn build_in_place_equals_build() {
+        const B: usize = pyramid_bytes(97, 61, 8, 1.2);
+        let mut rng = crate::rng::Rng::new(7);
+        let src: [u8; 97 * 61] = core::array::from_fn(|_| rng.below(256) as u8);
+        let mut a = Pyramid::<B>::new();
+        a.build(&ImageView::packed(&src, 97, 61).unwrap(), 8, 1.2)
+            .unwrap();
+        let mut b = Pyramid::<B>::new();
+        b.level0_mut(97, 61).unwrap().copy_from_slice(&src);
+        assert_eq!(b.levels(), 0);
+        b.build_in_place(97, 61, 8, 1.2).unwrap();
+        let (mut da, mut db) = (crate::digest::Digest::new(), crate::digest::Digest::new());
+        a.digest_into(&mut da);
+        b.digest_into(&mut db);
+        assert_eq!(da.value(), db.value());
+        assert!(b.level0_mut(0, 5).is_err());
+        assert!(b.level0_mut(97, 61 * 8).is_err());
+        assert!(b.level0_mut(usize::MAX, 2).is_err());
+        assert!(b.build_in_place(97, 61, 0, 1.2).is_err());
+        assert!(b.build_in_place(0, 61, 8, 1.2).is_err());
+        assert_eq!(b.levels(), 0);
     }
 
     #[test]

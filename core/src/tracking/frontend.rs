@@ -74,8 +74,7 @@ impl<
         const O: usize,
     > Workspace<B, P, WID, C, F, KF, BP, O>
 {
-    /// An empty workspace extracting `F` features per image. (Not a `const fn` because the
-    /// window BA's constructor is not.)
+    /// An empty workspace extracting `F` features per image (see also [`Workspace::new_const`]).
     pub fn new() -> Self {
         Self {
             left_pyramid: Pyramid::new(),
@@ -86,6 +85,22 @@ impl<
             matches: StereoMatches::new(),
             stereo: StereoScratch::new(),
             ba: WindowBa::new(),
+            orb_config: orb::Config::new(F),
+        }
+    }
+
+    /// [`Workspace::new`] as a `const fn`, for a firmware's `static` (uses
+    /// [`WindowBa::new_const`]).
+    pub const fn new_const() -> Self {
+        Self {
+            left_pyramid: Pyramid::new(),
+            right_pyramid: Pyramid::new(),
+            left: Features::new(),
+            right: Features::new(),
+            orb: OrbScratch::new(),
+            matches: StereoMatches::new(),
+            stereo: StereoScratch::new(),
+            ba: WindowBa::<f32, KF, BP, O>::new_const(),
             orb_config: orb::Config::new(F),
         }
     }
@@ -167,7 +182,64 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
     ) -> Result<&super::FrameReport<F>, TrackError> {
         self.check_time(t_ns)?;
         let (w, h) = (left.width(), left.height());
-        if right.width() != w || right.height() != h {
+        Self::check_input::<P, WID>(w, h, right.width(), right.height(), costmap)?;
+        probe.enter(Stage::Extract);
+        let cfg = self.config();
+        let (levels, scale) = (cfg.levels, cfg.scale_factor);
+        ws.left_pyramid
+            .build(left, levels, scale)
+            .map_err(|_| TrackError::Frontend)?;
+        ws.right_pyramid
+            .build(right, levels, scale)
+            .map_err(|_| TrackError::Frontend)?;
+        self.track_built(w, h, t_ns, costmap, ws, probe)
+    }
+
+    /// [`Tracker::track`] of the stereo pair already in the workspace's pyramids, built (for
+    /// instance with [`crate::pyramid::Pyramid::build_in_place`], the image read straight into
+    /// level 0) with the tracker's levels and scale factor. The result is bit-identical to
+    /// [`Tracker::track`] of the same images: both run the same code after the pyramids.
+    pub fn track_pyramids<
+        const B: usize,
+        const P: usize,
+        const WID: usize,
+        const C: usize,
+        const KF: usize,
+        const BP: usize,
+        const O: usize,
+    >(
+        &mut self,
+        t_ns: i64,
+        costmap: Option<&CostmapView<'_>>,
+        ws: &mut Workspace<B, P, WID, C, F, KF, BP, O>,
+        probe: &mut dyn Probe,
+    ) -> Result<&super::FrameReport<F>, TrackError> {
+        self.check_time(t_ns)?;
+        let (Some(l), Some(r)) = (ws.left_pyramid.level(0), ws.right_pyramid.level(0)) else {
+            return Err(TrackError::PyramidMismatch);
+        };
+        let (w, h) = (l.width(), l.height());
+        Self::check_input::<P, WID>(w, h, r.width(), r.height(), costmap)?;
+        let cfg = self.config();
+        let scale1 = self.scales.scale(1);
+        for p in [&ws.left_pyramid, &ws.right_pyramid] {
+            if p.levels() != cfg.levels || p.scales().scale(1) != scale1 {
+                return Err(TrackError::PyramidMismatch);
+            }
+        }
+        probe.enter(Stage::Extract);
+        self.track_built(w, h, t_ns, costmap, ws, probe)
+    }
+
+    /// The input checks of a `w × h` left and `rw × rh` right image with an optional costmap.
+    fn check_input<const P: usize, const WID: usize>(
+        w: usize,
+        h: usize,
+        rw: usize,
+        rh: usize,
+        costmap: Option<&CostmapView<'_>>,
+    ) -> Result<(), TrackError> {
+        if rw != w || rh != h {
             return Err(TrackError::StereoSizeMismatch);
         }
         if w > WID || w.saturating_mul(h) > P {
@@ -181,15 +253,27 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
                 return Err(TrackError::CostmapMismatch);
             }
         }
-        probe.enter(Stage::Extract);
-        let cfg = self.config();
-        let (levels, scale) = (cfg.levels, cfg.scale_factor);
-        ws.left_pyramid
-            .build(left, levels, scale)
-            .map_err(|_| TrackError::Frontend)?;
-        ws.right_pyramid
-            .build(right, levels, scale)
-            .map_err(|_| TrackError::Frontend)?;
+        Ok(())
+    }
+
+    /// Everything after the pyramids: extraction, stereo, tracking, window BA.
+    fn track_built<
+        const B: usize,
+        const P: usize,
+        const WID: usize,
+        const C: usize,
+        const KF: usize,
+        const BP: usize,
+        const O: usize,
+    >(
+        &mut self,
+        w: usize,
+        h: usize,
+        t_ns: i64,
+        costmap: Option<&CostmapView<'_>>,
+        ws: &mut Workspace<B, P, WID, C, F, KF, BP, O>,
+        probe: &mut dyn Probe,
+    ) -> Result<&super::FrameReport<F>, TrackError> {
         orb::extract_into(
             &ws.left_pyramid,
             costmap,

@@ -38,6 +38,7 @@ pub mod frame;
 pub mod frontend;
 pub mod map;
 pub mod pose;
+pub mod replay;
 pub mod report;
 pub mod window;
 
@@ -198,6 +199,9 @@ pub enum TrackError {
     Frontend,
     /// Fewer descriptors than features were given.
     MissingDescriptors,
+    /// [`Tracker::track_pyramids`]: a pyramid is not built, or not with the tracker's levels
+    /// and scale factor.
+    PyramidMismatch,
 }
 
 impl core::fmt::Display for TrackError {
@@ -217,6 +221,9 @@ impl core::fmt::Display for TrackError {
             Self::CostmapMismatch => write!(f, "costmap grid does not cover the image"),
             Self::Frontend => write!(f, "feature extraction failed"),
             Self::MissingDescriptors => write!(f, "fewer descriptors than features"),
+            Self::PyramidMismatch => {
+                write!(f, "pyramid not built with the tracker's levels and scale")
+            }
         }
     }
 }
