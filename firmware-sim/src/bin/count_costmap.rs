@@ -20,56 +20,25 @@
 #![no_main]
 
 use core::ptr::addr_of_mut;
-use core::sync::atomic::{AtomicU32, Ordering};
-use cortex_m::peripheral::syst::SystClkSource;
-use cortex_m::peripheral::{DWT, SYST};
+use cortex_m::peripheral::DWT;
 use cortex_m_rt::{entry, exception, ExceptionFrame};
-use cortex_m_semihosting::{debug, hprintln};
+use cortex_m_semihosting::hprintln;
 use ivslam_core::image::ImageView;
 use ivslam_core::workload::{self, Workspace};
+use ivslam_firmware_sim::clock::{self, calibration_loop, ticks, CAL_ITERS};
+use ivslam_firmware_sim::{fail, succeed};
 
 /// Seed of the reference input pattern (`tests/tests/reference_input.rs`).
 const PATTERN_SEED: u64 = 2020;
 const W: usize = 320;
 const H: usize = 240;
-/// Iterations of the calibration loop (2 instructions each).
-const CAL_ITERS: u32 = 4_000_000;
-/// SysTick reload (24 bits).
-const RELOAD: u32 = 0x00ff_ffff;
 
 static mut WORKSPACE: Workspace = Workspace::new();
 static mut IMAGE: [u8; W * H] = [0; W * H];
-static WRAPS: AtomicU32 = AtomicU32::new(0);
 
 #[exception]
 fn SysTick() {
-    WRAPS.fetch_add(1, Ordering::Relaxed);
-}
-
-/// SysTick ticks since the counter was started (wraps included).
-fn ticks() -> u64 {
-    loop {
-        let w0 = WRAPS.load(Ordering::Relaxed);
-        let cur = SYST::get_current();
-        let w1 = WRAPS.load(Ordering::Relaxed);
-        if w0 == w1 {
-            return u64::from(w0) * u64::from(RELOAD + 1) + u64::from(RELOAD - cur);
-        }
-    }
-}
-
-#[inline(never)]
-fn calibration_loop(n: u32) {
-    // `subs r0, #1; bne` — two instructions per iteration.
-    unsafe {
-        core::arch::asm!(
-            "1:",
-            "subs {0}, #1",
-            "bne 1b",
-            inout(reg) n => _,
-            options(nomem, nostack)
-        );
-    }
+    clock::on_systick();
 }
 
 #[entry]
@@ -85,15 +54,7 @@ fn main() -> ! {
     };
     p.DCB.enable_trace();
     p.DWT.enable_cycle_counter();
-    p.SYST.set_clock_source(SystClkSource::Core);
-    p.SYST.set_reload(RELOAD);
-    p.SYST.clear_current();
-    p.SYST.enable_interrupt();
-    p.SYST.enable_counter();
-    // Let the counter load its reload value (it starts from the cleared 0), then start counting
-    // wraps from zero.
-    while SYST::get_current() == 0 {}
-    WRAPS.store(0, Ordering::Relaxed);
+    clock::start_systick(&mut p.SYST);
 
     let (t0, c0) = (ticks(), DWT::cycle_count());
     calibration_loop(CAL_ITERS);
@@ -131,10 +92,7 @@ fn main() -> ! {
     }
     hprintln!("dwt.calibration_cycles = {}", c1.wrapping_sub(c0));
     hprintln!("dwt.costmap_cycles = {}", c2.wrapping_sub(c1));
-    hprintln!("status = ok");
-    debug::exit(debug::EXIT_SUCCESS);
-    #[allow(clippy::empty_loop)]
-    loop {}
+    succeed()
 }
 
 /// Runs the fast pointwise (48→16, 16→48) and depthwise (48 ch) kernels once each on the
@@ -175,14 +133,6 @@ fn kernels(ws: &mut Workspace) -> [(&'static str, u64, u64); 3] {
         ("pointwise_16_48", 1200 * 48 * 16, t2 - t1),
         ("depthwise_48", 1200 * 48 * 9, t3 - t2),
     ]
-}
-
-fn fail(msg: &str) -> ! {
-    hprintln!("error: {}", msg);
-    hprintln!("status = failed");
-    debug::exit(debug::EXIT_FAILURE);
-    #[allow(clippy::empty_loop)]
-    loop {}
 }
 
 #[exception]
