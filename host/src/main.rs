@@ -33,6 +33,8 @@ enum Command {
     Orb(cmd::orb::Args),
     /// Match ORB features between a rectified stereo pair (timed); write u_r and depth per match.
     Stereo(cmd::stereo::Args),
+    /// Write a dataset as the replay container of the Cortex-M7 firmware (header + raw planes).
+    Pack(cmd::pack::Args),
     /// Run the stereo tracker over a dataset; write trajectory, per-frame CSVs, metrics and plots.
     Replay(cmd::replay::Args),
     /// Render a sequence of the synthetic stereo world (KITTI layout, depth, challenge masks).
@@ -70,6 +72,7 @@ fn main() {
         Command::Demo(a) => cmd::demo::run(a),
         Command::Orb(a) => cmd::orb::run(a),
         Command::Stereo(a) => cmd::stereo::run(a),
+        Command::Pack(a) => cmd::pack::run(a),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::Eval(a) => cmd::eval::run(a),

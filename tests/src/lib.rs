@@ -144,6 +144,12 @@ pub fn build_firmware() -> PathBuf {
     dir.join("target/thumbv7em-none-eabihf/release/ivslam-firmware-sim")
 }
 
+/// Builds the Cortex-M7 firmware (all its binaries) and returns the ELF of binary `bin`
+/// (`firmware-sim/src/bin/<bin>.rs`).
+pub fn build_firmware_bin(bin: &str) -> PathBuf {
+    build_firmware().with_file_name(bin)
+}
+
 /// Cargo `--config` that strips machine paths from the firmware (panic locations name source
 /// files): the repository root becomes `/ivslam` and `CARGO_HOME` becomes `/cargo`, so section
 /// sizes do not depend on where the repository or the registry sits.

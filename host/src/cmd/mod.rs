@@ -7,6 +7,7 @@ pub mod demo;
 pub mod eval;
 pub mod export;
 pub mod orb;
+pub mod pack;
 pub mod reference_model;
 pub mod replay;
 pub mod stereo;

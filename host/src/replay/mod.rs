@@ -13,6 +13,7 @@
 
 pub mod engine;
 pub mod output;
+pub mod pack;
 pub mod plot;
 pub mod timing;
 
