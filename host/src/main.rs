@@ -34,6 +34,15 @@ enum Command {
     /// Match ORB features between a rectified stereo pair (timed); write u_r and depth per match.
     Stereo(cmd::stereo::Args),
     /// Write a dataset as the replay container of the Cortex-M7 firmware (header + raw planes).
+    ///
+    /// Writes the first --frames frames of --dataset as one `.ivseq` file: a 48-byte header
+    /// (magic IVSLAMSQ, version 1, width, height, frame count, fx fy cx cy baseline as f32 bits,
+    /// 4 reserved zero bytes), then per frame the timestamp (i64 ns) and the raw left and right
+    /// 8-bit planes, all little-endian. The firmware `replay` (firmware-sim/src/bin/replay.rs)
+    /// reads it frame by frame through semihosting and prints the same per-frame and trajectory
+    /// digests as x86-64 (`ivslam_core::tracking::replay`). Images are not cropped: the Qvga
+    /// firmware takes at most 320x240. Example:
+    ///   ivslam pack --dataset synth:clean/test/0/qvga@24 --out seq.ivseq
     Pack(cmd::pack::Args),
     /// Run the stereo tracker over a dataset; write trajectory, per-frame CSVs, metrics and plots.
     Replay(cmd::replay::Args),
