@@ -148,12 +148,13 @@ fn cortex_m7_replay_matches_x86_and_fits_1_mib() {
         peak > 0 && peak < reserve,
         "peak stack {peak} not within the {reserve}-byte reserve"
     );
-    // The statics are the tracker and its workspace (no image or sequence buffer).
+    // The statics are the tracker and its workspace, no image or sequence buffer: at most
+    // their x86-64 size (which is at least the Cortex-M7's: 8-byte usize) plus 1 KiB.
     let state =
         std::mem::size_of::<qvga::Tracker>() + std::mem::size_of::<qvga::TrackerWorkspace>();
     assert!(
-        ram >= state && ram - state <= 1024,
-        "static RAM {ram} vs tracker state {state}"
+        ram <= state + 1024,
+        "static RAM {ram} exceeds the tracker state {state} + 1 KiB"
     );
 }
 
