@@ -224,6 +224,19 @@ fn cortex_m7_rejects_bad_containers_cleanly() {
     assert_clean_failure(ok, &out, "error: frame 2: timestamp");
     assert!(out.contains("frame 1 t_ns="), "{out}");
 
+    // A valid container of images larger than the preset (one 640×480 frame).
+    let mut big = replay::Header {
+        width: 640,
+        height: 480,
+        frames: 1,
+        camera: ivslam_core::camera::StereoCamera::new(400.0, 400.0, 320.0, 240.0, 0.1).unwrap(),
+    }
+    .encode()
+    .to_vec();
+    big.resize(48 + 8 + 2 * 640 * 480, 0);
+    let (ok, out) = run_on(&elf, "big.ivseq", &big);
+    assert_clean_failure(ok, &out, "larger than the preset");
+
     // A missing file.
     let (ok, out, _) = run_firmware(&elf, &temp("does-not-exist.ivseq"));
     assert_clean_failure(ok, &out, "cannot open input file");

@@ -1,10 +1,12 @@
 //! The Qvga stereo tracker on a Cortex-M7 (QEMU `mps2-an500`), replaying a packed sequence read
 //! frame by frame through semihosting.
 //!
+//! From the repository root (run.sh resolves the input relative to it):
+//!
 //! ```sh
-//! ivslam pack --dataset synth:clean/test/0/qvga@24 --out seq.ivseq
-//! cd firmware-sim && cargo build --release
-//! ./run.sh target/thumbv7em-none-eabihf/release/replay ../seq.ivseq
+//! cargo run --release -p ivslam-host -- pack --dataset synth:clean/test/0/qvga@24 --out seq.ivseq
+//! (cd firmware-sim && cargo build --release)
+//! firmware-sim/run.sh firmware-sim/target/thumbv7em-none-eabihf/release/replay seq.ivseq
 //! ```
 //!
 //! The container format and the printed lines are `ivslam_core::tracking::replay`'s: one

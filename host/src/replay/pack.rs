@@ -102,3 +102,28 @@ fn write(
         bytes: header.file_bytes(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn packs_frames_as_the_core_reads_them() {
+        let seq = crate::dataset::open("synth:clean/test/0/qvga@3").unwrap();
+        let path = std::env::temp_dir().join(format!("ivslam-pack-{}.ivseq", std::process::id()));
+        let p = pack(seq.as_ref(), Some(2), &path, false).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let _ = std::fs::remove_file(&path);
+        assert_eq!(bytes.len() as u64, p.bytes);
+        let hb: [u8; 48] = bytes[..48].try_into().unwrap();
+        let h = Header::parse(&hb, p.bytes).unwrap();
+        assert_eq!((h.width, h.height, h.frames), (320, 240, 2));
+        let f1 = seq.frame(1).unwrap();
+        let at = h.frame_offset(1) as usize;
+        let t = i64::from_le_bytes(bytes[at..at + 8].try_into().unwrap());
+        assert_eq!(t, (f1.t_s * 1e9).round() as i64);
+        let plane = 320 * 240;
+        assert_eq!(&bytes[at + 8..at + 8 + plane], f1.left.as_raw().as_slice());
+        assert_eq!(&bytes[at + 8 + plane..], f1.right.as_raw().as_slice());
+    }
+}
