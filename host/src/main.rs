@@ -33,6 +33,17 @@ enum Command {
     Orb(cmd::orb::Args),
     /// Match ORB features between a rectified stereo pair (timed); write u_r and depth per match.
     Stereo(cmd::stereo::Args),
+    /// Write a dataset as the replay container of the Cortex-M7 firmware (header + raw planes).
+    ///
+    /// Writes the first --frames frames of --dataset as one `.ivseq` file: a 48-byte header
+    /// (magic IVSLAMSQ, version 1, width, height, frame count, fx fy cx cy baseline as f32 bits,
+    /// 4 reserved zero bytes), then per frame the timestamp (i64 ns) and the raw left and right
+    /// 8-bit planes, all little-endian. The firmware `replay` (firmware-sim/src/bin/replay.rs)
+    /// reads it frame by frame through semihosting and prints the same per-frame and trajectory
+    /// digests as x86-64 (`ivslam_core::tracking::replay`). Images are not cropped: the Qvga
+    /// firmware takes at most 320x240. Example:
+    ///   ivslam pack --dataset synth:clean/test/0/qvga@24 --out seq.ivseq
+    Pack(cmd::pack::Args),
     /// Run the stereo tracker over a dataset; write trajectory, per-frame CSVs, metrics and plots.
     Replay(cmd::replay::Args),
     /// Render a sequence of the synthetic stereo world (KITTI layout, depth, challenge masks).
@@ -91,6 +102,7 @@ fn main() {
         Command::Demo(a) => cmd::demo::run(a),
         Command::Orb(a) => cmd::orb::run(a),
         Command::Stereo(a) => cmd::stereo::run(a),
+        Command::Pack(a) => cmd::pack::run(a),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::Eval(a) => cmd::eval::run(a),
