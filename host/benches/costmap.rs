@@ -2,9 +2,12 @@
 //! one thread each, at the Qvga and Vga presets. Run: `cargo bench -p ivslam-host --bench costmap`.
 //!
 //! Criterion measures both; afterwards the same process times both again (interleaved, median of
-//! [`RATIO_RUNS`]) and prints the speed ratio.
+//! [`RATIO_RUNS`]) and prints the speed ratio, then a per-op breakdown of the int8 core (fast
+//! kernels; median per op over [`RATIO_RUNS`] runs, timed through `Model::run_observed`).
+//! `IVSLAM_BENCH_QUICK=1` skips the criterion part (ratio and breakdown only).
 
 use criterion::Criterion;
+use ivslam_core::cnn::format::Op;
 use ivslam_core::cnn::{Config, Kernels, Model};
 use ivslam_core::image::ImageView;
 use ivslam_host::model::{self, float::FloatModel, graph};
@@ -60,7 +63,8 @@ fn main() {
     .into_iter()
     .map(case)
     .collect();
-    for k in &cases {
+    let quick = std::env::var_os("IVSLAM_BENCH_QUICK").is_some();
+    for k in cases.iter().filter(|_| !quick) {
         let m = Model::parse(&k.blob).unwrap();
         let img = ImageView::packed(&k.pixels, k.w, k.h).unwrap();
         let mut arena = vec![0i8; m.arena_bytes()];
@@ -116,4 +120,59 @@ fn main() {
             mf / mi
         );
     }
+    for k in &cases {
+        breakdown(k);
+    }
+}
+
+/// Median time of each op of the fast int8 inference, with its MACs.
+fn breakdown(k: &Case) {
+    let m = Model::parse(&k.blob).unwrap();
+    let img = ImageView::packed(&k.pixels, k.w, k.h).unwrap();
+    let mut arena = vec![0i8; m.arena_bytes()];
+    let mut out = vec![0u8; m.output_shape().len().unwrap()];
+    let n = m.ops().len();
+    let mut per_op: Vec<Vec<f64>> = vec![Vec::new(); n];
+    for _ in 0..RATIO_RUNS {
+        let mut last = Instant::now();
+        m.run_observed(&img, &mut arena, &mut out, &Config::default(), &mut |i| {
+            let now = Instant::now();
+            per_op[i].push((now - last).as_secs_f64());
+            last = now;
+        })
+        .unwrap();
+    }
+    println!(
+        "\nper-op, int8 core fast kernels, {} (median of {RATIO_RUNS}):",
+        k.name
+    );
+    let mut total = 0.0;
+    for (i, (op, t)) in m.ops().iter().zip(per_op).enumerate() {
+        let t = median(t);
+        total += t;
+        let s_in = |t: u8| m.tensor_shape(usize::from(t)).unwrap();
+        let o = m.tensor_shape(i + 1).unwrap();
+        let (what, macs) = match op {
+            Op::Conv3x3 { input, .. } => {
+                let s = s_in(*input);
+                ("conv3x3", o.h * o.w * o.c * 9 * s.c)
+            }
+            Op::Depthwise3x3 { .. } => ("depthwise3x3", o.h * o.w * o.c * 9),
+            Op::Pointwise { input, .. } => {
+                let s = s_in(*input);
+                ("pointwise", o.h * o.w * o.c * s.c)
+            }
+            Op::Add { .. } => ("add", 0),
+            Op::Sigmoid { .. } => ("sigmoid lut", 0),
+        };
+        println!(
+            "  op {i:2} {what:13} -> {:3}x{:3}x{:2}  {:7.1} k MACs  {:8.1} us",
+            o.w,
+            o.h,
+            o.c,
+            macs as f64 / 1e3,
+            t * 1e6
+        );
+    }
+    println!("  sum of medians {:.1} us", total * 1e6);
 }

@@ -13,6 +13,7 @@
 
 use super::ops::{self, w8, Activation, KernelError, Layer, Shape};
 use super::quant::{self, Multiplier};
+use super::wide;
 
 /// Widest layer (input channels of a conv/pointwise, channels of a depthwise) the fast kernels
 /// take; its stack buffers are `9 · MAX_FAST_CHANNELS` `i16` (2.3 KiB) and as many `i32`.
@@ -180,8 +181,25 @@ fn conv3x3_impl<T: Activation>(
     Ok(os)
 }
 
-/// [`ops::conv3x3`] on the `u8` image, fast.
+/// [`ops::conv3x3`] on the `u8` image, fast: [`wide::conv3x3_image`] where
+/// [`wide::ENABLED`], else [`conv3x3_image_mcu`].
 pub fn conv3x3_image(
+    src: &[u8],
+    row_stride: usize,
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    if wide::ENABLED {
+        wide::conv3x3_image(src, row_stride, s, out, cout, layer)
+    } else {
+        conv3x3_image_mcu(src, row_stride, s, out, cout, layer)
+    }
+}
+
+/// [`ops::conv3x3`] on the `u8` image, the register-lean kernel (Cortex-M7).
+pub fn conv3x3_image_mcu(
     src: &[u8],
     row_stride: usize,
     s: Shape,
@@ -204,8 +222,24 @@ pub fn conv3x3(
     conv3x3_impl(src, row_stride, s, out, cout, layer)
 }
 
-/// [`ops::depthwise3x3`], fast: per output pixel, a contiguous pass over channels per tap.
+/// [`ops::depthwise3x3`], fast: [`wide::depthwise3x3`] where [`wide::ENABLED`], else
+/// [`depthwise3x3_mcu`].
 pub fn depthwise3x3(
+    src: &[i8],
+    s: Shape,
+    out: &mut [i8],
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    if wide::ENABLED {
+        wide::depthwise3x3(src, s, out, layer)
+    } else {
+        depthwise3x3_mcu(src, s, out, layer)
+    }
+}
+
+/// [`ops::depthwise3x3`], register-lean (Cortex-M7): per output pixel, a contiguous pass over
+/// channels per tap.
+pub fn depthwise3x3_mcu(
     src: &[i8],
     s: Shape,
     out: &mut [i8],
@@ -296,8 +330,43 @@ pub fn depthwise3x3(
     Ok(os)
 }
 
-/// [`ops::pointwise`], fast: the pixel is centred once, then one dot product per output channel.
+/// [`ops::pointwise`], fast: [`wide::pointwise`] where [`wide::ENABLED`], else
+/// [`pointwise_mcu`].
 pub fn pointwise(
+    src: &[i8],
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    if wide::ENABLED {
+        wide::pointwise(src, s, out, cout, layer)
+    } else {
+        pointwise_mcu(src, s, out, cout, layer)
+    }
+}
+
+/// [`ops::add`], fast ([`wide::add`] where [`wide::ENABLED`]).
+pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), KernelError> {
+    if wide::ENABLED {
+        wide::add(a, b, out, q)
+    } else {
+        ops::add(a, b, out, q)
+    }
+}
+
+/// [`ops::add_in_place`], fast ([`wide::add_in_place`] where [`wide::ENABLED`]).
+pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), KernelError> {
+    if wide::ENABLED {
+        wide::add_in_place(a, b, q)
+    } else {
+        ops::add_in_place(a, b, q)
+    }
+}
+
+/// [`ops::pointwise`], register-lean (Cortex-M7): the pixel is centred once, then one dot
+/// product per output channel.
+pub fn pointwise_mcu(
     src: &[i8],
     s: Shape,
     out: &mut [i8],

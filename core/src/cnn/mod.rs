@@ -26,6 +26,7 @@ pub mod fast;
 pub mod format;
 pub mod ops;
 pub mod quant;
+pub mod wide;
 
 use crate::image::ImageView;
 use crate::preset::PresetInfo;
@@ -447,6 +448,19 @@ impl<'a> Model<'a> {
         out: &mut [u8],
         config: &Config,
     ) -> Result<Stats, Error> {
+        self.run_observed(image, arena, out, config, &mut |_| {})
+    }
+
+    /// [`Self::run_into`], calling `after_op(i)` once op `i` has run (a profiler's hook: the
+    /// host benchmark timestamps each op with it; the core itself never reads a clock).
+    pub fn run_observed(
+        &self,
+        image: &ImageView<'_>,
+        arena: &mut [i8],
+        out: &mut [u8],
+        config: &Config,
+        after_op: &mut dyn FnMut(usize),
+    ) -> Result<Stats, Error> {
         if image.width() != usize::from(self.width) || image.height() != usize::from(self.height) {
             return Err(Error::InputSize {
                 expected: (self.width, self.height),
@@ -519,11 +533,21 @@ impl<'a> Model<'a> {
                     let (ta, tb) = (usize::from(*a), usize::from(*b));
                     if self.range(ta) == self.range(t_out) {
                         let (sb, acc) = self.split(arena, tb, t_out).ok_or_else(|| kerr(i))?;
-                        ops::add_in_place(acc, sb, quant).map_err(|_| kerr(i))?;
+                        if fast {
+                            fast::add_in_place(acc, sb, quant)
+                        } else {
+                            ops::add_in_place(acc, sb, quant)
+                        }
+                        .map_err(|_| kerr(i))?;
                     } else {
                         let (sa, sb, dst) =
                             self.split3(arena, ta, tb, t_out).ok_or_else(|| kerr(i))?;
-                        ops::add(sa, sb, dst, quant).map_err(|_| kerr(i))?;
+                        if fast {
+                            fast::add(sa, sb, dst, quant)
+                        } else {
+                            ops::add(sa, sb, dst, quant)
+                        }
+                        .map_err(|_| kerr(i))?;
                     }
                 }
                 Op::Sigmoid { input, table } => {
@@ -534,6 +558,7 @@ impl<'a> Model<'a> {
                     ops::lut(src, table, dst).map_err(|_| kerr(i))?;
                 }
             }
+            after_op(i);
         }
         Ok(Stats {
             macs: self.macs,

@@ -452,6 +452,86 @@ proptest! {
         }
     }
 
+    /// The wide-SIMD kernels and the register-lean (Cortex-M7) kernels against the references,
+    /// over random shapes (channel counts across the 8-lane blocks and the 6-block passes),
+    /// weights, zero points, and multipliers on both sides of the `M < 1/4` fast requantisation.
+    #[test]
+    fn wide_and_mcu_kernels_are_bit_identical(seed in any::<u64>(), h in 1usize..7, w in 1usize..9,
+                                              cin in 1usize..70, cout in 1usize..70, s2 in any::<bool>(),
+                                              big in 0usize..3) {
+        let mut rng = Rng::new(seed);
+        let stride = if s2 { 2 } else { 1 };
+        let src: Vec<i8> = rand_bytes(&mut rng, h * w * cin).into_iter().map(|b| b as i8).collect();
+        let zp = (rng.below(256) as i32 - 128) as i8;
+        let shape = Shape::new(h, w, cin);
+        // Multiplier scale: 1 (a network's), or large enough that some channels need `rq_any`.
+        let scale = [1.0, 60.0, 3000.0][big];
+        for kind in [tag::DEPTHWISE3X3, tag::POINTWISE] {
+            let st = if kind == tag::POINTWISE { 1 } else { stride };
+            let mut spec = conv_spec(&mut rng, kind, 1, cin, cout, st, zp);
+            let fan = if kind == tag::POINTWISE { cin as f64 } else { 9.0 };
+            let m = scale / (fan.sqrt() * 200.0);
+            spec.channels = channel_table(&mut rng, usize::from(spec.cout), m * 0.5, m * 2.0, 2000);
+            let layer = Layer {
+                weights: &spec.weights,
+                channels: Channels::new(&spec.channels, usize::from(spec.cout)).unwrap(),
+                in_zp: i32::from(zp),
+                out: spec.out,
+                stride: usize::from(st),
+            };
+            let co = usize::from(spec.cout);
+            let n = shape.strided(usize::from(st), co).len().unwrap();
+            let (mut a, mut b, mut c) = (vec![0i8; n], vec![0i8; n], vec![0i8; n]);
+            if kind == tag::DEPTHWISE3X3 {
+                ops::depthwise3x3(&src, shape, &mut a, &layer).unwrap();
+                wide::depthwise3x3(&src, shape, &mut b, &layer).unwrap();
+                fast::depthwise3x3_mcu(&src, shape, &mut c, &layer).unwrap();
+            } else {
+                ops::pointwise(&src, shape, &mut a, co, &layer).unwrap();
+                wide::pointwise(&src, shape, &mut b, co, &layer).unwrap();
+                fast::pointwise_mcu(&src, shape, &mut c, co, &layer).unwrap();
+            }
+            prop_assert_eq!(&a, &b);
+            prop_assert_eq!(&a, &c);
+        }
+        // The one-channel stem on the u8 image, with a row stride wider than the image.
+        let img = rand_bytes(&mut rng, h * (w + 3));
+        let mut spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, cout, stride, 0);
+        let m = scale / (3.0 * 200.0);
+        spec.channels = channel_table(&mut rng, cout, m * 0.5, m * 2.0, 2000);
+        let layer = Layer {
+            weights: &spec.weights,
+            channels: Channels::new(&spec.channels, cout).unwrap(),
+            in_zp: 0,
+            out: spec.out,
+            stride: usize::from(stride),
+        };
+        let s1 = Shape::new(h, w, 1);
+        let n = s1.strided(usize::from(stride), cout).len().unwrap();
+        let (mut a, mut b, mut c) = (vec![0i8; n], vec![0i8; n], vec![0i8; n]);
+        ops::conv3x3(&img, w + 3, s1, &mut a, cout, &layer).unwrap();
+        wide::conv3x3_image(&img, w + 3, s1, &mut b, cout, &layer).unwrap();
+        fast::conv3x3_image_mcu(&img, w + 3, s1, &mut c, cout, &layer).unwrap();
+        prop_assert_eq!(&a, &b);
+        prop_assert_eq!(&a, &c);
+        // The residual add, out of place and in place, with random multipliers.
+        let len = h * w * cin;
+        let (xa, xb) = (&src[..len], rand_bytes(&mut rng, len));
+        let xb: Vec<i8> = xb.into_iter().map(|v| v as i8).collect();
+        let bz = (rng.below(256) as i32 - 128) as i8;
+        let mut q = add_quant(&mut rng, zp, bz);
+        if big == 2 {
+            q.out_mult = Multiplier::from_f64(0.3 + f64::from(rng.next_f32())).unwrap();
+        }
+        let (mut a, mut b) = (vec![0i8; len], vec![0i8; len]);
+        ops::add(xa, &xb, &mut a, &q).unwrap();
+        wide::add(xa, &xb, &mut b, &q).unwrap();
+        prop_assert_eq!(&a, &b);
+        let mut c = xa.to_vec();
+        wide::add_in_place(&mut c, &xb, &q).unwrap();
+        prop_assert_eq!(&a, &c);
+    }
+
     /// Random bytes never panic the parser.
     #[test]
     fn fuzz_random_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..512), magic in any::<bool>()) {

@@ -1,0 +1,548 @@
+//! Kernels for hosts with wide SIMD (x86-64-v3 AVX2, AArch64 NEON), bit-identical to the
+//! references in [`super::ops`]. Portable safe Rust shaped so LLVM vectorises it; the Cortex-M7
+//! keeps the register-lean kernels of [`super::fast`] (see [`ENABLED`]).
+//!
+//! Three ideas carry the speed:
+//! - **Biased activations.** An int8 activation `x` enters every product as the byte
+//!   `x ^ 0x80 = x + 128 ∈ [0, 255]`, zero-extended, and the zero point is folded into the bias:
+//!   `bias + Σ w·(x − z) = (bias − (z + 128)·Σ w) + Σ w·(x + 128)` in wrapping `i32`, exactly.
+//!   A product of a sign-extended `i8` weight and a zero-extended byte is one `vpmaddwd` lane
+//!   (LLVM proves both fit 16 bits), twice the rate of the `vpmulld` that `i32 × i32` needs.
+//! - **Register-blocked pointwise GEMM.** Output channels lie in vector lanes (8 per block, the
+//!   weights transposed once per call to `[cin][cout]` in a stack buffer), several pixels share
+//!   each weight load, and each pixel's byte is broadcast: `P × NB` vector accumulators stay in
+//!   registers for the whole reduction over input channels.
+//! - **Requantisation over a row of outputs.** [`rq_hi`] is the runtime's rounding rule
+//!   ([`super::quant::requantize`], one rounding, half away from zero) written without branches for the
+//!   multipliers of a quantised network (`r − 1 ≥ 32`, i.e. `M < 1/4`: the 64-bit product's high
+//!   word shifted once), so a row of per-channel multipliers vectorises (`vpmuludq`, `vpsrlvd`).
+//!   Layers with a larger multiplier take [`rq_any`], the general branchless form on 64-bit lanes.
+//!
+//! Stack buffers per call: at most [`MAX_WIDE_WEIGHTS`] `i16` (8 KiB) of transposed weights and
+//! per-channel tables of [`MAX_WIDE_CHANNELS`] entries; wider layers fall back to [`super::fast`].
+//! No buffer lives across calls; the model blob and the arena are untouched.
+
+use super::fast;
+use super::ops::{self, w8, KernelError, Layer, Shape};
+use super::quant::Multiplier;
+
+/// Whether [`super::fast`]'s dispatchers use these kernels: everywhere but 32-bit ARM, whose
+/// 16 registers and lack of wide vectors make the register blocks here spill (the Cortex-M7
+/// instruction count is pinned by `firmware-sim`'s `count_costmap`).
+pub const ENABLED: bool = !cfg!(target_arch = "arm");
+
+/// Widest layer (channels in or out) these kernels take.
+pub const MAX_WIDE_CHANNELS: usize = 128;
+/// Largest transposed pointwise weight matrix, `cin × ⌈cout/8⌉·8` `i16` values.
+pub const MAX_WIDE_WEIGHTS: usize = 4096;
+
+/// Lanes of an output-channel block.
+const LANES: usize = 8;
+/// Most output-channel blocks one pass of the pointwise kernel keeps in registers.
+const MAX_BLOCKS: usize = 6;
+
+/// The activation byte as a product operand: `x + 128`, zero-extended.
+#[inline(always)]
+fn biased(x: i8) -> i32 {
+    i32::from((x as u8) ^ 0x80)
+}
+
+/// [`super::quant::requantize`] for `s = 30 − shift ≥ 32`: `sh = s − 32 ∈ [0, 29]`, `mant` the Q31
+/// mantissa. No saturation can occur (`|result| < 2³⁰`).
+#[inline(always)]
+pub(crate) fn rq_hi(x: i32, mant: u32, sh: u32) -> i32 {
+    let p = u64::from(x.unsigned_abs()) * u64::from(mant);
+    let k = ((p >> 32) as u32) >> (sh & 31);
+    let q = ((k + 1) >> 1) as i32;
+    if x < 0 {
+        -q
+    } else {
+        q
+    }
+}
+
+/// [`super::quant::requantize`] for any valid multiplier, branchless: `s = 30 − shift ∈ [0, 61]`.
+#[inline(always)]
+pub(crate) fn rq_any(x: i32, mant: u32, s: u32) -> i32 {
+    let p = u64::from(x.unsigned_abs()) * u64::from(mant);
+    // |p| < 2^62, so the + 1 cannot overflow.
+    let q = ((p >> (s & 63)) + 1) >> 1;
+    let neg = x < 0;
+    let lim = if neg { 1u64 << 31 } else { (1u64 << 31) - 1 };
+    let q = q.min(lim) as i64;
+    (if neg { -q } else { q }) as i32
+}
+
+/// `s = 30 − shift` of a multiplier (in `[0, 61]` for a checked one).
+#[inline(always)]
+fn s_of(m: Multiplier) -> u32 {
+    (30 - i32::from(m.shift)) as u32
+}
+
+/// Per-output-channel tables of a layer: folded bias and unpacked multipliers.
+struct Requant {
+    /// Bias with the activation offset folded in (see the module docs).
+    fb: [i32; MAX_WIDE_CHANNELS],
+    mant: [u32; MAX_WIDE_CHANNELS],
+    /// `s − 32` when [`Self::hi`], else `s`.
+    sh: [u32; MAX_WIDE_CHANNELS],
+    /// Every channel has `s ≥ 32` ([`rq_hi`] applies).
+    hi: bool,
+    zp: i32,
+    lo: i32,
+    up: i32,
+}
+
+impl Requant {
+    /// Tables for `n` channels; `wsum(c)` is channel `c`'s weight sum, folded with `fold`
+    /// (`z + 128` for an int8 input). `None` when `n > MAX_WIDE_CHANNELS`.
+    fn new(layer: &Layer<'_>, n: usize, fold: i32, wsum: impl Fn(usize) -> i32) -> Option<Self> {
+        if n > MAX_WIDE_CHANNELS || layer.channels.len() != n {
+            return None;
+        }
+        let mut r = Self {
+            fb: [0; MAX_WIDE_CHANNELS],
+            mant: [0; MAX_WIDE_CHANNELS],
+            sh: [0; MAX_WIDE_CHANNELS],
+            hi: true,
+            zp: i32::from(layer.out.zero_point),
+            lo: i32::from(layer.out.lo),
+            up: i32::from(layer.out.hi),
+        };
+        for c in 0..n {
+            let (b, m) = layer.channels.get(c);
+            r.fb[c] = b.wrapping_sub(fold.wrapping_mul(wsum(c)));
+            r.mant[c] = m.mantissa as u32;
+            r.sh[c] = s_of(m);
+            r.hi &= r.sh[c] >= 32;
+        }
+        if r.hi {
+            for s in &mut r.sh[..n] {
+                *s -= 32;
+            }
+        }
+        Some(r)
+    }
+
+    /// `out[j] = to_i8(fb[c0 + j] + acc[j])` for the channels `c0 .. c0 + out.len()`.
+    #[inline(always)]
+    fn row(&self, acc: &[i32], c0: usize, out: &mut [i8]) {
+        let n = out.len();
+        let (fb, mant, sh) = (
+            &self.fb[c0..c0 + n],
+            &self.mant[c0..c0 + n],
+            &self.sh[c0..c0 + n],
+        );
+        let acc = &acc[..n];
+        let (zp, lo, up) = (self.zp, self.lo, self.up);
+        if self.hi {
+            for ((((o, &a), &b), &m), &s) in out.iter_mut().zip(acc).zip(fb).zip(mant).zip(sh) {
+                let v = rq_hi(b.wrapping_add(a), m, s) + zp;
+                *o = v.max(lo).min(up) as i8;
+            }
+        } else {
+            for ((((o, &a), &b), &m), &s) in out.iter_mut().zip(acc).zip(fb).zip(mant).zip(sh) {
+                let v = rq_any(b.wrapping_add(a), m, s).saturating_add(zp);
+                *o = v.max(lo).min(up) as i8;
+            }
+        }
+    }
+}
+
+/// [`ops::pointwise`] on wide SIMD: see the module docs.
+pub fn pointwise(
+    src: &[i8],
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    let cin = s.c;
+    let os = Shape::new(s.h, s.w, cout);
+    let n_in = s.len().ok_or(KernelError)?;
+    let n_out = os.len().ok_or(KernelError)?;
+    if s.is_empty()
+        || cout == 0
+        || layer.stride != 1
+        || src.len() < n_in
+        || out.len() < n_out
+        || Some(layer.weights.len()) != cout.checked_mul(cin)
+        || layer.channels.len() != cout
+    {
+        return Err(KernelError);
+    }
+    let cp = cout.div_ceil(LANES) * LANES;
+    if cin > MAX_WIDE_CHANNELS || cout > MAX_WIDE_CHANNELS || cin * cp > MAX_WIDE_WEIGHTS {
+        return fast::pointwise_mcu(src, s, out, cout, layer);
+    }
+    let w = layer.weights;
+    let fold = layer.in_zp.wrapping_add(128);
+    let wsum = |co: usize| {
+        w[co * cin..(co + 1) * cin]
+            .iter()
+            .fold(0i32, |t, &v| t.wrapping_add(w8(v)))
+    };
+    let Some(rq) = Requant::new(layer, cout, fold, wsum) else {
+        return fast::pointwise_mcu(src, s, out, cout, layer);
+    };
+    // Weights transposed to [ci][co], output channels padded with zeros to whole blocks.
+    let mut wt = [0i16; MAX_WIDE_WEIGHTS];
+    for co in 0..cout {
+        for ci in 0..cin {
+            wt[ci * cp + co] = i16::from(w[co * cin + ci] as i8);
+        }
+    }
+    let g = Gemm {
+        src: &src[..n_in],
+        cin,
+        wt: &wt[..cin * cp],
+        cp,
+        cout,
+        rq: &rq,
+    };
+    let out = &mut out[..n_out];
+    let blocks = cp / LANES;
+    let mut b0 = 0;
+    while b0 < blocks {
+        let nb = (blocks - b0).min(MAX_BLOCKS);
+        match nb {
+            1 => g.run::<1, 4>(b0, out),
+            2 => g.run::<2, 4>(b0, out),
+            3 => g.run::<3, 4>(b0, out),
+            4 => g.run::<4, 2>(b0, out),
+            5 => g.run::<5, 2>(b0, out),
+            _ => g.run::<6, 2>(b0, out),
+        }
+        b0 += nb;
+    }
+    Ok(os)
+}
+
+/// One pointwise product: `out[p][co] = requant(Σ_ci wt[ci][co] · (x[p][ci] + 128))`.
+struct Gemm<'a> {
+    src: &'a [i8],
+    cin: usize,
+    wt: &'a [i16],
+    cp: usize,
+    cout: usize,
+    rq: &'a Requant,
+}
+
+impl Gemm<'_> {
+    /// Output-channel blocks `b0 .. b0 + NB` of every pixel, `P` pixels at a time.
+    fn run<const NB: usize, const P: usize>(&self, b0: usize, out: &mut [i8]) {
+        let (cin, cout) = (self.cin, self.cout);
+        let c0 = b0 * LANES;
+        let c1 = ((b0 + NB) * LANES).min(cout);
+        let mut xt = [[0u8; P]; MAX_WIDE_CHANNELS];
+        let xt = &mut xt[..cin];
+        let mut px = self.src.chunks_exact(P * cin);
+        let mut po = out.chunks_exact_mut(P * cout);
+        for (x, o) in (&mut px).zip(&mut po) {
+            for (ci, t) in xt.iter_mut().enumerate() {
+                for (p, v) in t.iter_mut().enumerate() {
+                    *v = (x[p * cin + ci] as u8) ^ 0x80;
+                }
+            }
+            let acc = self.tile::<NB, P>(b0, xt);
+            for (p, a) in acc.iter().enumerate() {
+                let a = a.as_flattened();
+                self.rq.row(a, c0, &mut o[p * cout + c0..p * cout + c1]);
+            }
+        }
+        // Remaining pixels one at a time.
+        let mut xt1 = [[0u8; 1]; MAX_WIDE_CHANNELS];
+        let xt1 = &mut xt1[..cin];
+        for (x, o) in px
+            .remainder()
+            .chunks_exact(cin)
+            .zip(po.into_remainder().chunks_exact_mut(cout))
+        {
+            for (t, &v) in xt1.iter_mut().zip(x) {
+                t[0] = (v as u8) ^ 0x80;
+            }
+            let acc = self.tile::<NB, 1>(b0, xt1);
+            self.rq.row(acc[0].as_flattened(), c0, &mut o[c0..c1]);
+        }
+    }
+
+    /// The register block: `P` pixels × `NB` blocks of 8 output channels, reduced over `cin`.
+    #[inline(always)]
+    fn tile<const NB: usize, const P: usize>(
+        &self,
+        b0: usize,
+        xt: &[[u8; P]],
+    ) -> [[[i32; LANES]; NB]; P] {
+        let mut acc = [[[0i32; LANES]; NB]; P];
+        let (lo, hi) = (b0 * LANES, (b0 + NB) * LANES);
+        for (wrow, xr) in self.wt.chunks_exact(self.cp).zip(xt) {
+            let wr = &wrow[lo..hi];
+            for (a, &xv) in acc.iter_mut().zip(xr) {
+                let xv = i32::from(xv);
+                for (ab, wb) in a.iter_mut().zip(wr.chunks_exact(LANES)) {
+                    for (l, &wv) in ab.iter_mut().zip(wb) {
+                        *l = l.wrapping_add(i32::from(wv) * xv);
+                    }
+                }
+            }
+        }
+        acc
+    }
+}
+
+/// [`ops::depthwise3x3`] on wide SIMD: per output pixel a contiguous pass over channels, nine
+/// taps per pass, the zero point folded into the bias for interior pixels.
+pub fn depthwise3x3(
+    src: &[i8],
+    s: Shape,
+    out: &mut [i8],
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    let c = s.c;
+    let wlen = c.checked_mul(9).ok_or(KernelError)?;
+    let os = ops::check_3x3(src, s.w * c, s, out, c, wlen, layer)?;
+    let w = &layer.weights[..9 * c];
+    let zp = layer.in_zp;
+    let fold = zp.wrapping_add(128);
+    let wsum = |ch: usize| (0..9).fold(0i32, |t, k| t.wrapping_add(w8(w[k * c + ch])));
+    let Some(rq) = Requant::new(layer, c, fold, wsum) else {
+        return fast::depthwise3x3_mcu(src, s, out, layer);
+    };
+    // The border path accumulates `bias + Σ w·(x − z)` (no fold); `rq.row` adds `fb`, so it
+    // gets `bias − fb` added back first.
+    let mut unfold = [0i32; MAX_WIDE_CHANNELS];
+    for (ch, u) in unfold[..c].iter_mut().enumerate() {
+        *u = layer.channels.get(ch).0.wrapping_sub(rq.fb[ch]);
+    }
+    let mut acc = [0i32; MAX_WIDE_CHANNELS];
+    let acc = &mut acc[..c];
+    let st = layer.stride;
+    let row = s.w * c;
+    let (w0, w1, w2, w3, w4, w5, w6, w7, w8_) = (
+        &w[..c],
+        &w[c..2 * c],
+        &w[2 * c..3 * c],
+        &w[3 * c..4 * c],
+        &w[4 * c..5 * c],
+        &w[5 * c..6 * c],
+        &w[6 * c..7 * c],
+        &w[7 * c..8 * c],
+        &w[8 * c..9 * c],
+    );
+    for oy in 0..os.h {
+        let y_inside = oy * st >= 1 && oy * st + 1 < s.h;
+        for ox in 0..os.w {
+            let o = &mut out[(oy * os.w + ox) * c..(oy * os.w + ox + 1) * c];
+            if y_inside && ox * st >= 1 && ox * st + 1 < s.w {
+                let b0 = (oy * st - 1) * row + (ox * st - 1) * c;
+                let r0 = &src[b0..b0 + 3 * c];
+                let r1 = &src[b0 + row..b0 + row + 3 * c];
+                let r2 = &src[b0 + 2 * row..b0 + 2 * row + 3 * c];
+                let (x0, x1, x2) = (&r0[..c], &r0[c..2 * c], &r0[2 * c..3 * c]);
+                let (x3, x4, x5) = (&r1[..c], &r1[c..2 * c], &r1[2 * c..3 * c]);
+                let (x6, x7, x8) = (&r2[..c], &r2[c..2 * c], &r2[2 * c..3 * c]);
+                for (ch, a) in acc.iter_mut().enumerate() {
+                    let t = |x: &[i8], w: &[u8]| w8(w[ch]) * biased(x[ch]);
+                    *a = (t(x0, w0) + t(x1, w1) + t(x2, w2))
+                        + (t(x3, w3) + t(x4, w4) + t(x5, w5))
+                        + (t(x6, w6) + t(x7, w7) + t(x8, w8_));
+                }
+                rq.row(acc, 0, o);
+                continue;
+            }
+            acc.copy_from_slice(&unfold[..c]);
+            for ky in 0..3 {
+                let iy = (oy * st + ky) as isize - 1;
+                if iy < 0 || iy >= s.h as isize {
+                    continue;
+                }
+                for kx in 0..3 {
+                    let ix = (ox * st + kx) as isize - 1;
+                    if ix < 0 || ix >= s.w as isize {
+                        continue;
+                    }
+                    let base = (iy as usize * s.w + ix as usize) * c;
+                    let x = &src[base..base + c];
+                    let wk = &w[(ky * 3 + kx) * c..(ky * 3 + kx + 1) * c];
+                    for ((a, &xv), &wv) in acc.iter_mut().zip(x).zip(wk) {
+                        *a = a.wrapping_add(w8(wv) * (i32::from(xv) - zp));
+                    }
+                }
+            }
+            rq.row(acc, 0, o);
+        }
+    }
+    Ok(os)
+}
+
+/// [`ops::conv3x3`] on the one-channel `u8` image (the stem): the nine taps gathered once per
+/// output pixel (zero padding, the image's zero point is 0), then all output channels at once.
+/// Other inputs go to [`super::fast`].
+pub fn conv3x3_image(
+    src: &[u8],
+    row_stride: usize,
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    if s.c != 1 || layer.in_zp != 0 || cout > MAX_WIDE_CHANNELS {
+        return fast::conv3x3_image_mcu(src, row_stride, s, out, cout, layer);
+    }
+    let os = ops::check_3x3(src, row_stride, s, out, cout, 9 * cout, layer)?;
+    let Some(rq) = Requant::new(layer, cout, 0, |_| 0) else {
+        return fast::conv3x3_image_mcu(src, row_stride, s, out, cout, layer);
+    };
+    // Weights [co][tap] transposed to [tap][co].
+    let mut wt = [[0i16; MAX_WIDE_CHANNELS]; 9];
+    for (t, row) in wt.iter_mut().enumerate() {
+        for (co, v) in row[..cout].iter_mut().enumerate() {
+            *v = i16::from(layer.weights[co * 9 + t] as i8);
+        }
+    }
+    let mut acc = [0i32; MAX_WIDE_CHANNELS];
+    let acc = &mut acc[..cout];
+    let st = layer.stride;
+    for oy in 0..os.h {
+        let y_inside = oy * st >= 1 && oy * st + 1 < s.h;
+        for ox in 0..os.w {
+            let mut x = [0u8; 9];
+            if y_inside && ox * st >= 1 && ox * st + 1 < s.w {
+                let b = (oy * st - 1) * row_stride + ox * st - 1;
+                for ky in 0..3 {
+                    let r = &src[b + ky * row_stride..b + ky * row_stride + 3];
+                    x[ky * 3..ky * 3 + 3].copy_from_slice(r);
+                }
+            } else {
+                for ky in 0..3 {
+                    let iy = (oy * st + ky) as isize - 1;
+                    for kx in 0..3 {
+                        let ix = (ox * st + kx) as isize - 1;
+                        if iy >= 0 && ix >= 0 && iy < s.h as isize && ix < s.w as isize {
+                            x[ky * 3 + kx] = src[iy as usize * row_stride + ix as usize];
+                        }
+                    }
+                }
+            }
+            acc.fill(0);
+            for (wr, &xv) in wt.iter().zip(&x) {
+                let xv = i32::from(xv);
+                for (a, &wv) in acc.iter_mut().zip(&wr[..cout]) {
+                    *a = a.wrapping_add(i32::from(wv) * xv);
+                }
+            }
+            rq.row(
+                acc,
+                0,
+                &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout],
+            );
+        }
+    }
+    Ok(os)
+}
+
+/// [`ops::add`] on wide SIMD (the same arithmetic through [`rq_any`], one multiplier per op).
+pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), KernelError> {
+    if a.len() != b.len() || a.len() != out.len() {
+        return Err(KernelError);
+    }
+    let k = AddK::new(q);
+    for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+        *o = k.one(x, y);
+    }
+    Ok(())
+}
+
+/// [`ops::add_in_place`] on wide SIMD.
+pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), KernelError> {
+    if a.len() != b.len() {
+        return Err(KernelError);
+    }
+    let k = AddK::new(q);
+    for (x, &y) in a.iter_mut().zip(b) {
+        *x = k.one(*x, y);
+    }
+    Ok(())
+}
+
+/// [`ops::AddQuant`] unpacked for [`rq_any`].
+struct AddK {
+    az: i32,
+    bz: i32,
+    am: (u32, u32),
+    bm: (u32, u32),
+    om: (u32, u32),
+    zp: i32,
+    lo: i32,
+    up: i32,
+}
+
+impl AddK {
+    fn new(q: &ops::AddQuant) -> Self {
+        let u = |m: Multiplier| (m.mantissa as u32, s_of(m));
+        Self {
+            az: i32::from(q.a_zp),
+            bz: i32::from(q.b_zp),
+            am: u(q.a_mult),
+            bm: u(q.b_mult),
+            om: u(q.out_mult),
+            zp: i32::from(q.out.zero_point),
+            lo: i32::from(q.out.lo),
+            up: i32::from(q.out.hi),
+        }
+    }
+    #[inline(always)]
+    fn one(&self, x: i8, y: i8) -> i8 {
+        let xa = (i32::from(x) - self.az) << ops::ADD_LEFT_SHIFT;
+        let ya = (i32::from(y) - self.bz) << ops::ADD_LEFT_SHIFT;
+        let sum = rq_any(xa, self.am.0, self.am.1).saturating_add(rq_any(ya, self.bm.0, self.bm.1));
+        let v = rq_any(sum, self.om.0, self.om.1).saturating_add(self.zp);
+        v.max(self.lo).min(self.up) as i8
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::quant;
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn branchless_requantize_is_the_rule(x in any::<i32>(), mantissa in quant::MIN_MANTISSA..=i32::MAX, shift in quant::MIN_SHIFT..=quant::MAX_SHIFT) {
+            let m = Multiplier::new(mantissa, shift).unwrap();
+            let s = s_of(m);
+            prop_assert_eq!(rq_any(x, mantissa as u32, s), quant::requantize(x, m));
+            if s >= 32 {
+                prop_assert_eq!(rq_hi(x, mantissa as u32, s - 32), quant::requantize(x, m));
+            }
+        }
+    }
+
+    #[test]
+    fn branchless_requantize_at_the_edges() {
+        for shift in quant::MIN_SHIFT..=quant::MAX_SHIFT {
+            for mantissa in [quant::MIN_MANTISSA, quant::MIN_MANTISSA + 1, i32::MAX] {
+                let m = Multiplier::new(mantissa, shift).unwrap();
+                let s = s_of(m);
+                for x in [
+                    0,
+                    1,
+                    -1,
+                    3,
+                    -3,
+                    1 << 20,
+                    -(1 << 20),
+                    i32::MAX,
+                    i32::MIN,
+                    i32::MIN + 1,
+                ] {
+                    assert_eq!(rq_any(x, mantissa as u32, s), quant::requantize(x, m));
+                    if s >= 32 {
+                        assert_eq!(rq_hi(x, mantissa as u32, s - 32), quant::requantize(x, m));
+                    }
+                }
+            }
+        }
+    }
+}
