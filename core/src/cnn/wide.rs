@@ -38,8 +38,9 @@ pub const MAX_WIDE_WEIGHTS: usize = 4096;
 
 /// Lanes of an output-channel block.
 const LANES: usize = 8;
-/// Most output-channel blocks one pass of the pointwise kernel keeps in registers.
-const MAX_BLOCKS: usize = 6;
+/// Most output-channel blocks one pass of the pointwise kernel keeps in registers (with 4 pixels:
+/// 12 of AVX2's 16 vector registers; 6 blocks × 2 pixels measured 5× slower, spilling).
+const MAX_BLOCKS: usize = 3;
 
 /// The activation byte as a product operand: `x + 128`, zero-extended.
 #[inline(always)]
@@ -122,6 +123,25 @@ impl Requant {
             }
         }
         Some(r)
+    }
+
+    /// `out[j] = to_i8(fb[c] + acc[j])`: one channel `c` over a row of pixels.
+    #[inline(always)]
+    fn uniform_row(&self, acc: &[i32], c: usize, out: &mut [i8]) {
+        let (b, m, s) = (self.fb[c], self.mant[c], self.sh[c]);
+        let (zp, lo, up) = (self.zp, self.lo, self.up);
+        let acc = &acc[..out.len()];
+        if self.hi {
+            for (o, &a) in out.iter_mut().zip(acc) {
+                let v = rq_hi(b.wrapping_add(a), m, s) + zp;
+                *o = v.max(lo).min(up) as i8;
+            }
+        } else {
+            for (o, &a) in out.iter_mut().zip(acc) {
+                let v = rq_any(b.wrapping_add(a), m, s).saturating_add(zp);
+                *o = v.max(lo).min(up) as i8;
+            }
+        }
     }
 
     /// `out[j] = to_i8(fb[c0 + j] + acc[j])` for the channels `c0 .. c0 + out.len()`.
@@ -208,10 +228,7 @@ pub fn pointwise(
         match nb {
             1 => g.run::<1, 4>(b0, out),
             2 => g.run::<2, 4>(b0, out),
-            3 => g.run::<3, 4>(b0, out),
-            4 => g.run::<4, 2>(b0, out),
-            5 => g.run::<5, 2>(b0, out),
-            _ => g.run::<6, 2>(b0, out),
+            _ => g.run::<3, 4>(b0, out),
         }
         b0 += nb;
     }
@@ -375,9 +392,14 @@ pub fn depthwise3x3(
     Ok(os)
 }
 
-/// [`ops::conv3x3`] on the one-channel `u8` image (the stem): the nine taps gathered once per
-/// output pixel (zero padding, the image's zero point is 0), then all output channels at once.
-/// Other inputs go to [`super::fast`].
+/// Longest stem output row [`conv3x3_image`] takes (Kitti's is 621); longer ones fall back.
+pub const MAX_STEM_ROW: usize = 1024;
+
+/// [`ops::conv3x3`] on the one-channel `u8` image (the stem), output pixels in vector lanes:
+/// per output row, each input row is split once into the three tap rows (`kx = 0, 1, 2`; for
+/// stride 2 the odd and even columns), zero-padded (the image's zero point is 0); then each
+/// output channel is nine broadcast weights times contiguous tap rows, requantised over the row,
+/// and the channel rows are interleaved into the `h × w × cout` output.
 pub fn conv3x3_image(
     src: &[u8],
     row_stride: usize,
@@ -386,59 +408,88 @@ pub fn conv3x3_image(
     cout: usize,
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
-    if s.c != 1 || layer.in_zp != 0 || cout > MAX_WIDE_CHANNELS {
+    let os = ops::check_3x3(src, row_stride, s, out, cout, 9 * cout, layer)?;
+    if s.c != 1 || layer.in_zp != 0 || cout > MAX_WIDE_CHANNELS || os.w > MAX_STEM_ROW {
         return fast::conv3x3_image_mcu(src, row_stride, s, out, cout, layer);
     }
-    let os = ops::check_3x3(src, row_stride, s, out, cout, 9 * cout, layer)?;
     let Some(rq) = Requant::new(layer, cout, 0, |_| 0) else {
         return fast::conv3x3_image_mcu(src, row_stride, s, out, cout, layer);
     };
-    // Weights [co][tap] transposed to [tap][co].
-    let mut wt = [[0i16; MAX_WIDE_CHANNELS]; 9];
-    for (t, row) in wt.iter_mut().enumerate() {
-        for (co, v) in row[..cout].iter_mut().enumerate() {
-            *v = i16::from(layer.weights[co * 9 + t] as i8);
-        }
-    }
-    let mut acc = [0i32; MAX_WIDE_CHANNELS];
-    let acc = &mut acc[..cout];
-    let st = layer.stride;
+    let (ow, st) = (os.w, layer.stride);
+    // taps[ky][kx][ox] = image[oy·st + ky − 1][ox·st + kx − 1], 0 outside.
+    let mut taps = [[[0u8; MAX_STEM_ROW]; 3]; 3];
+    let mut acc = [0i32; MAX_STEM_ROW];
+    let mut staged = [[0i8; MAX_STEM_ROW]; 8];
     for oy in 0..os.h {
-        let y_inside = oy * st >= 1 && oy * st + 1 < s.h;
-        for ox in 0..os.w {
-            let mut x = [0u8; 9];
-            if y_inside && ox * st >= 1 && ox * st + 1 < s.w {
-                let b = (oy * st - 1) * row_stride + ox * st - 1;
-                for ky in 0..3 {
-                    let r = &src[b + ky * row_stride..b + ky * row_stride + 3];
-                    x[ky * 3..ky * 3 + 3].copy_from_slice(r);
+        for (ky, t) in taps.iter_mut().enumerate() {
+            let iy = (oy * st + ky) as isize - 1;
+            if iy < 0 || iy >= s.h as isize {
+                for r in t.iter_mut() {
+                    r[..ow].fill(0);
                 }
-            } else {
-                for ky in 0..3 {
-                    let iy = (oy * st + ky) as isize - 1;
-                    for kx in 0..3 {
-                        let ix = (ox * st + kx) as isize - 1;
-                        if iy >= 0 && ix >= 0 && iy < s.h as isize && ix < s.w as isize {
-                            x[ky * 3 + kx] = src[iy as usize * row_stride + ix as usize];
-                        }
-                    }
+                continue;
+            }
+            let row = &src[iy as usize * row_stride..iy as usize * row_stride + s.w];
+            split_row(row, st, ow, t);
+        }
+        let orow = &mut out[oy * ow * cout..(oy + 1) * ow * cout];
+        let mut c0 = 0;
+        while c0 < cout {
+            let nc = (cout - c0).min(staged.len());
+            for (k, stage) in staged[..nc].iter_mut().enumerate() {
+                let c = c0 + k;
+                let w = |t: usize| i32::from(layer.weights[c * 9 + t] as i8);
+                let (w0, w1, w2, w3, w4, w5, w6, w7, w8_) =
+                    (w(0), w(1), w(2), w(3), w(4), w(5), w(6), w(7), w(8));
+                let [[t0, t1, t2], [t3, t4, t5], [t6, t7, t8]] = &taps;
+                let (t0, t1, t2) = (&t0[..ow], &t1[..ow], &t2[..ow]);
+                let (t3, t4, t5) = (&t3[..ow], &t4[..ow], &t5[..ow]);
+                let (t6, t7, t8) = (&t6[..ow], &t7[..ow], &t8[..ow]);
+                for (j, a) in acc[..ow].iter_mut().enumerate() {
+                    let x = |t: &[u8]| i32::from(t[j]);
+                    *a = (w0 * x(t0) + w1 * x(t1) + w2 * x(t2))
+                        + (w3 * x(t3) + w4 * x(t4) + w5 * x(t5))
+                        + (w6 * x(t6) + w7 * x(t7) + w8_ * x(t8));
+                }
+                rq.uniform_row(&acc[..ow], c, &mut stage[..ow]);
+            }
+            for (j, o) in orow.chunks_exact_mut(cout).enumerate() {
+                for (k, v) in o[c0..c0 + nc].iter_mut().enumerate() {
+                    *v = staged[k][j];
                 }
             }
-            acc.fill(0);
-            for (wr, &xv) in wt.iter().zip(&x) {
-                let xv = i32::from(xv);
-                for (a, &wv) in acc.iter_mut().zip(&wr[..cout]) {
-                    *a = a.wrapping_add(i32::from(wv) * xv);
-                }
-            }
-            rq.row(
-                acc,
-                0,
-                &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout],
-            );
+            c0 += nc;
         }
     }
     Ok(os)
+}
+
+/// The three tap rows of one image row: `t[kx][ox] = row[ox·st + kx − 1]`, 0 outside.
+fn split_row(row: &[u8], st: usize, ow: usize, t: &mut [[u8; MAX_STEM_ROW]; 3]) {
+    let w = row.len();
+    let [t0, t1, t2] = t;
+    if st == 1 {
+        // ow == w.
+        t1[..w].copy_from_slice(row);
+        t0[0] = 0;
+        t0[1..w].copy_from_slice(&row[..w - 1]);
+        t2[..w - 1].copy_from_slice(&row[1..]);
+        t2[w - 1] = 0;
+        return;
+    }
+    // Stride 2: t1 = even columns, t0 = odd columns shifted right by one, t2 = odd columns.
+    let half = w / 2;
+    for (j, p) in row.chunks_exact(2).enumerate().take(ow) {
+        t1[j] = p[0];
+        t2[j] = p[1];
+    }
+    if w % 2 == 1 {
+        // ow == half + 1: the last even column exists, its right neighbour does not.
+        t1[half] = row[w - 1];
+        t2[half] = 0;
+    }
+    t0[0] = 0;
+    t0[1..ow].copy_from_slice(&t2[..ow - 1]);
 }
 
 /// [`ops::add`] on wide SIMD (the same arithmetic through [`rq_any`], one multiplier per op).
