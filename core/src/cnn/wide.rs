@@ -308,7 +308,10 @@ impl Gemm<'_> {
 }
 
 /// [`ops::depthwise3x3`] on wide SIMD: per output pixel a contiguous pass over channels, nine
-/// taps per pass, the zero point folded into the bias for interior pixels.
+/// taps per pass, the zero point folded into the bias for interior pixels (biased activations),
+/// the border pixels accumulated as the reference does; requantised over the pixel's channels.
+/// (A whole-row variant with staged, padded tap rows measured no faster at the reference
+/// network's 4, 16 and 48 channels.)
 pub fn depthwise3x3(
     src: &[i8],
     s: Shape,
@@ -492,14 +495,22 @@ fn split_row(row: &[u8], st: usize, ow: usize, t: &mut [[u8; MAX_STEM_ROW]; 3]) 
     t0[1..ow].copy_from_slice(&t2[..ow - 1]);
 }
 
-/// [`ops::add`] on wide SIMD (the same arithmetic through [`rq_any`], one multiplier per op).
+/// [`ops::add`] on wide SIMD: both input rescales are functions of one byte, tabulated per call
+/// (256 entries each, computed by [`super::quant::requantize`] itself), then the output
+/// requantisation runs branchless over the row.
 pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     if a.len() != b.len() || a.len() != out.len() {
         return Err(KernelError);
     }
     let k = AddK::new(q);
-    for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
-        *o = k.one(x, y);
+    if k.hi {
+        for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+            *o = k.one::<true>(x, y);
+        }
+    } else {
+        for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+            *o = k.one::<false>(x, y);
+        }
     }
     Ok(())
 }
@@ -510,19 +521,26 @@ pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), Ker
         return Err(KernelError);
     }
     let k = AddK::new(q);
-    for (x, &y) in a.iter_mut().zip(b) {
-        *x = k.one(*x, y);
+    if k.hi {
+        for (x, &y) in a.iter_mut().zip(b) {
+            *x = k.one::<true>(*x, y);
+        }
+    } else {
+        for (x, &y) in a.iter_mut().zip(b) {
+            *x = k.one::<false>(*x, y);
+        }
     }
     Ok(())
 }
 
-/// [`ops::AddQuant`] unpacked for [`rq_any`].
+/// [`ops::AddQuant`] tabulated: `ta[x as u8] = requantize((x − z_a) · 2^L, a_mult)`, same for `b`.
 struct AddK {
-    az: i32,
-    bz: i32,
-    am: (u32, u32),
-    bm: (u32, u32),
-    om: (u32, u32),
+    ta: [i32; 256],
+    tb: [i32; 256],
+    mant: u32,
+    /// `s − 32` when `hi`, else `s`, of the output multiplier.
+    sh: u32,
+    hi: bool,
     zp: i32,
     lo: i32,
     up: i32,
@@ -530,24 +548,36 @@ struct AddK {
 
 impl AddK {
     fn new(q: &ops::AddQuant) -> Self {
-        let u = |m: Multiplier| (m.mantissa as u32, s_of(m));
-        Self {
-            az: i32::from(q.a_zp),
-            bz: i32::from(q.b_zp),
-            am: u(q.a_mult),
-            bm: u(q.b_mult),
-            om: u(q.out_mult),
+        let mut k = Self {
+            ta: [0; 256],
+            tb: [0; 256],
+            mant: q.out_mult.mantissa as u32,
+            sh: s_of(q.out_mult),
+            hi: s_of(q.out_mult) >= 32,
             zp: i32::from(q.out.zero_point),
             lo: i32::from(q.out.lo),
             up: i32::from(q.out.hi),
+        };
+        if k.hi {
+            k.sh -= 32;
         }
+        for v in 0..=255u8 {
+            let x = i32::from(v as i8);
+            let xa = (x - i32::from(q.a_zp)) << ops::ADD_LEFT_SHIFT;
+            let xb = (x - i32::from(q.b_zp)) << ops::ADD_LEFT_SHIFT;
+            k.ta[usize::from(v)] = super::quant::requantize(xa, q.a_mult);
+            k.tb[usize::from(v)] = super::quant::requantize(xb, q.b_mult);
+        }
+        k
     }
     #[inline(always)]
-    fn one(&self, x: i8, y: i8) -> i8 {
-        let xa = (i32::from(x) - self.az) << ops::ADD_LEFT_SHIFT;
-        let ya = (i32::from(y) - self.bz) << ops::ADD_LEFT_SHIFT;
-        let sum = rq_any(xa, self.am.0, self.am.1).saturating_add(rq_any(ya, self.bm.0, self.bm.1));
-        let v = rq_any(sum, self.om.0, self.om.1).saturating_add(self.zp);
+    fn one<const HI: bool>(&self, x: i8, y: i8) -> i8 {
+        let sum = self.ta[usize::from(x as u8)].saturating_add(self.tb[usize::from(y as u8)]);
+        let v = if HI {
+            rq_hi(sum, self.mant, self.sh).saturating_add(self.zp)
+        } else {
+            rq_any(sum, self.mant, self.sh).saturating_add(self.zp)
+        };
         v.max(self.lo).min(self.up) as i8
     }
 }
