@@ -10,6 +10,11 @@
 //! Per-channel biases and multipliers are decoded once per op, and output channels are computed
 //! four at a time (one pass over the centred input per block of four weight rows).
 //! Layers wider than [`MAX_FAST_CHANNELS`] (input or output) fall back to the reference kernels.
+//!
+//! The public `conv3x3_image`, `depthwise3x3`, `pointwise`, `add` and `add_in_place` dispatch:
+//! to [`super::wide`] where [`super::wide::ENABLED`] (every target but 32-bit ARM), else to the
+//! register-lean `*_mcu` kernels here, which the Cortex-M7 runs (`firmware-sim`'s
+//! `count_costmap` pins their instruction count). Both sets are tested against the references.
 
 use super::ops::{self, w8, Activation, KernelError, Layer, Shape};
 use super::quant::{self, Multiplier};

@@ -20,7 +20,10 @@
 //! Capacity limits: at most [`MAX_OPS`] ops, images up to `u16::MAX` per side, the arena the
 //! caller lends (a preset's `MODEL_ARENA_BYTES`; [`Model::parse_for`] checks the plan fits).
 //! Kernels: [`ops`] holds the portable reference of each operator, [`fast`] the faster kernels
-//! tested bit-identical against them; [`Config::kernels`] chooses.
+//! tested bit-identical against them; [`Config::kernels`] chooses. [`fast`]'s entry points run
+//! the wide-SIMD kernels of [`wide`] on hosts with wide vectors (x86-64-v3, AArch64) and its own
+//! register-lean kernels on the Cortex-M7 ([`wide::ENABLED`]); both are tested against [`ops`].
+//! [`Model::run_observed`] calls back after each op (the host benchmark's per-op profile).
 
 pub mod fast;
 pub mod format;
