@@ -73,15 +73,159 @@ fn score_from_diffs(d: &[i16; 16]) -> u8 {
     (best - 1).clamp(0, 254) as u8
 }
 
+/// Pixels per block of the row kernel [`score_row_blocks`] (one AVX2 register of bytes).
+pub const BLOCK: usize = 32;
+
 /// Scores of row `y` of `img` for `x` in `x0..x1` into `out[..x1 − x0]`: the FAST score where the
 /// pixel is a corner at threshold `t` (score ≥ `t`), else 0.
 ///
-/// Two passes: a branch-free prefilter over the whole row (vectorisable), then the full
-/// segment test and score where it passed.
+/// On targets with vector units (x86-64, AArch64) this is [`score_row_blocks`], elsewhere
+/// (Cortex-M) [`score_row_scalar`]; both give the same bytes (tested).
 ///
 /// Precondition (the caller's): `FAST_RADIUS ≤ y < height − FAST_RADIUS`,
 /// `FAST_RADIUS ≤ x0 ≤ x1 ≤ width − FAST_RADIUS`, `out.len() ≥ x1 − x0`, `t ≥ 1`.
+#[inline]
 pub fn score_row(img: &ImageView<'_>, y: usize, x0: usize, x1: usize, t: u8, out: &mut [u8]) {
+    if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) {
+        score_row_blocks(img, y, x0, x1, t, out);
+    } else {
+        score_row_scalar(img, y, x0, x1, t, out);
+    }
+}
+
+/// [`score_row`] in blocks of [`BLOCK`] pixels, written for autovectorisation: per block the
+/// 16 circle pixels are compared with `c ± t` lane-wise (bytes, saturating), blocks where no
+/// pixel has two circle-adjacent of the pixels 0, 4, 8, 12 on one side are skipped (every 9-arc
+/// holds two of them), and the exact 9-arc test runs lane-wise by doubling windows
+/// (`a2 = b_k ∧ b_k+1`, `a4`, `a8`, `a9 = a8 ∧ b_k+8`). Only the corners that survive get the
+/// (scalar) score. The last partial block overlaps the one before it; rows shorter than a block
+/// use [`score_row_scalar`].
+pub fn score_row_blocks(
+    img: &ImageView<'_>,
+    y: usize,
+    x0: usize,
+    x1: usize,
+    t: u8,
+    out: &mut [u8],
+) {
+    let n = x1.saturating_sub(x0).min(out.len());
+    if n < BLOCK {
+        score_row_scalar(img, y, x0, x1, t, out);
+        return;
+    }
+    let out = &mut out[..n];
+    let rows: [&[u8]; 7] = core::array::from_fn(|k| img.row(y + k - FAST_RADIUS));
+    let mut start = 0usize;
+    loop {
+        let bx = x0 + start;
+        if let Some(o) = out
+            .get_mut(start..start + BLOCK)
+            .and_then(|s| s.first_chunk_mut::<BLOCK>())
+        {
+            block(&rows, bx, t, o);
+        }
+        if start + BLOCK >= n {
+            break;
+        }
+        start = (start + BLOCK).min(n - BLOCK);
+    }
+}
+
+/// One block of [`score_row_blocks`] at columns `bx..bx + BLOCK`.
+#[inline]
+fn block(rows: &[&[u8]; 7], bx: usize, t: u8, out: &mut [u8; BLOCK]) {
+    const Z: [u8; BLOCK] = [0; BLOCK];
+    let at = |i: usize| -> &[u8; BLOCK] {
+        let (dx, dy) = CIRCLE[i];
+        let r = rows[(3 + dy) as usize];
+        let s = (bx as isize + isize::from(dx)) as usize;
+        r.get(s..)
+            .and_then(|s| s.first_chunk::<BLOCK>())
+            .unwrap_or(&Z)
+    };
+    let c = rows[3]
+        .get(bx..)
+        .and_then(|s| s.first_chunk::<BLOCK>())
+        .unwrap_or(&Z);
+    let mut hi = [0u8; BLOCK];
+    let mut lo = [0u8; BLOCK];
+    for i in 0..BLOCK {
+        hi[i] = c[i].saturating_add(t);
+        lo[i] = c[i].saturating_sub(t);
+    }
+    // Quick rejection on the compass pixels 0, 4, 8, 12.
+    let (p0, p4, p8, p12) = (at(0), at(4), at(8), at(12));
+    let mut any = 0u8;
+    for i in 0..BLOCK {
+        let b = [p0[i] > hi[i], p4[i] > hi[i], p8[i] > hi[i], p12[i] > hi[i]];
+        let d = [p0[i] < lo[i], p4[i] < lo[i], p8[i] < lo[i], p12[i] < lo[i]];
+        let bright = (b[0] & b[1]) | (b[1] & b[2]) | (b[2] & b[3]) | (b[3] & b[0]);
+        let dark = (d[0] & d[1]) | (d[1] & d[2]) | (d[2] & d[3]) | (d[3] & d[0]);
+        any |= u8::from(bright | dark);
+    }
+    if any == 0 {
+        *out = Z;
+        return;
+    }
+    let p: [&[u8; BLOCK]; 16] = core::array::from_fn(at);
+    let bright = arc_lanes(&p, &hi, true);
+    let dark = arc_lanes(&p, &lo, false);
+    for i in 0..BLOCK {
+        out[i] = bright[i] | dark[i];
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        if *o != 0 {
+            let ci = i16::from(c[i]);
+            let d: [i16; 16] = core::array::from_fn(|k| i16::from(p[k][i]) - ci);
+            *o = score_from_diffs(&d);
+        }
+    }
+}
+
+/// Per lane 1 where the circle `p` holds a 9-arc all `> th` (`bright`) or all `< th`, else 0.
+#[inline(always)]
+fn arc_lanes(p: &[&[u8; BLOCK]; 16], th: &[u8; BLOCK], bright: bool) -> [u8; BLOCK] {
+    let mut b = [[0u8; BLOCK]; 16];
+    for k in 0..16 {
+        for i in 0..BLOCK {
+            b[k][i] = u8::from(if bright {
+                p[k][i] > th[i]
+            } else {
+                p[k][i] < th[i]
+            });
+        }
+    }
+    let mut a2 = [[0u8; BLOCK]; 16];
+    for k in 0..16 {
+        for i in 0..BLOCK {
+            a2[k][i] = b[k][i] & b[(k + 1) % 16][i];
+        }
+    }
+    let mut a4 = [[0u8; BLOCK]; 16];
+    for k in 0..16 {
+        for i in 0..BLOCK {
+            a4[k][i] = a2[k][i] & a2[(k + 2) % 16][i];
+        }
+    }
+    let mut r = [0u8; BLOCK];
+    for k in 0..16 {
+        for i in 0..BLOCK {
+            r[i] |= a4[k][i] & a4[(k + 4) % 16][i] & b[(k + 8) % 16][i];
+        }
+    }
+    r
+}
+
+/// [`score_row`] pixel by pixel (the portable reference): a branch-free prefilter over the row
+/// (vectorisable), then the full segment test and score where it passed.
+pub fn score_row_scalar(
+    img: &ImageView<'_>,
+    y: usize,
+    x0: usize,
+    x1: usize,
+    t: u8,
+    out: &mut [u8],
+) {
     let n = x1.saturating_sub(x0).min(out.len());
     if n == 0 {
         return;
@@ -218,6 +362,8 @@ fn prefilter(img: &ImageView<'_>, y: usize, x0: usize, t: u8, out: &mut [u8]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::vec;
+    use std::vec::Vec;
 
     /// Reference segment test straight from the definition.
     fn is_corner_ref(img: &ImageView<'_>, x: usize, y: usize, t: i16) -> bool {
@@ -232,6 +378,68 @@ mod tests {
         (0..16).any(|k| {
             (0..ARC).all(|j| p[(k + j) % 16] > c + t) || (0..ARC).all(|j| p[(k + j) % 16] < c - t)
         })
+    }
+
+    /// Blocked and scalar row kernels give the same bytes on every row segment.
+    fn blocks_match_scalar(px: &[u8], w: usize, h: usize, t: u8, x0: usize, x1: usize) {
+        let img = ImageView::packed(px, w, h).unwrap();
+        let mut a = vec![0u8; w];
+        let mut b = vec![0u8; w];
+        for y in 3..h - 3 {
+            a.fill(0xAA);
+            b.fill(0x55);
+            score_row_blocks(&img, y, x0, x1, t, &mut a);
+            score_row_scalar(&img, y, x0, x1, t, &mut b);
+            assert_eq!(a[..x1 - x0], b[..x1 - x0], "row {y}, x {x0}..{x1}, t {t}");
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+        #[test]
+        fn blocked_kernel_is_bit_identical(
+            w in 7usize..120,
+            h in 7usize..20,
+            seed in 0u64..u64::MAX,
+            t in 1u8..=254,
+            contrast in 0u32..=8,
+            a in 0usize..1000,
+            b in 0usize..1000,
+        ) {
+            let mut rng = crate::rng::Rng::new(seed);
+            // Mixed textures: noise of varying amplitude plus bright/dark blobs, so corners,
+            // near-corners and flat blocks all occur; saturated pixels test the u8 bounds.
+            let px: Vec<u8> = (0..w * h)
+                .map(|_| {
+                    let base = (rng.next_u32() >> 24) as u8 >> contrast.min(7);
+                    match rng.below(8) {
+                        0 => 255,
+                        1 => 0,
+                        2 => base.saturating_add(150),
+                        _ => base,
+                    }
+                })
+                .collect();
+            let (lo, hi) = (3, w - 3);
+            let (mut x0, mut x1) = (lo + a % (hi - lo + 1), lo + b % (hi - lo + 1));
+            if x0 > x1 {
+                core::mem::swap(&mut x0, &mut x1);
+            }
+            blocks_match_scalar(&px, w, h, t, x0, x1);
+            blocks_match_scalar(&px, w, h, t, lo, hi);
+        }
+    }
+
+    #[test]
+    fn blocked_kernel_on_real_texture() {
+        // A synthetic test pattern wide enough for many blocks, every threshold class.
+        let (w, h) = (333usize, 40usize);
+        let mut px = vec![0u8; w * h];
+        crate::workload::test_pattern(&mut px, w, h, 5);
+        for t in [1u8, 7, 20, 60, 254] {
+            blocks_match_scalar(&px, w, h, t, 3, w - 3);
+            blocks_match_scalar(&px, w, h, t, 18, w - 18);
+        }
     }
 
     #[test]

@@ -589,12 +589,20 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
     let mut pooled = 0usize;
     let mut selected = 0usize;
     for j in 0..grid.rows {
+        // Scores at the first threshold for the whole row of cells at once (long rows for the
+        // vector kernel, each ring pixel scored once); per-cell scoring if the band won't fit.
+        let (_, by0, _, by1) = grid.cell(0, j);
+        let band = by1 > by0 && fill_band(img, grid, by0, by1, cfg.fast_threshold, scratch);
         for i in 0..grid.cols {
             let (x0, y0, x1, y1) = grid.cell(i, j);
             if x1 <= x0 || y1 <= y0 {
                 continue;
             }
-            let mut found = detect_cell(img, (x0, y0, x1, y1), cfg.fast_threshold, scratch);
+            let mut found = if band {
+                detect_cell_in_band(img, (x0, y0, x1, y1), by0 - 1, scratch)
+            } else {
+                detect_cell(img, (x0, y0, x1, y1), cfg.fast_threshold, scratch)
+            };
             if found == 0 && cfg.fast_min_threshold > 0 {
                 if defer {
                     let k = j * grid.cols + i;
@@ -722,40 +730,115 @@ fn detect_cell<const P: usize, const W: usize, const C: usize>(
     let sc = &scratch.scores[..sw * sh];
     let mut n = 0usize;
     for yy in 1..sh - 1 {
-        let (up, mid, dn) = (
+        let rows = [
             &sc[(yy - 1) * sw..yy * sw],
             &sc[yy * sw..(yy + 1) * sw],
             &sc[(yy + 1) * sw..(yy + 2) * sw],
+        ];
+        nms_row(
+            img,
+            rows,
+            1..sw - 1,
+            sx0,
+            sy0 + yy,
+            &mut scratch.cell,
+            &mut n,
         );
-        for xx in 1..sw - 1 {
-            let v = mid[xx];
-            if v == 0 {
-                continue;
-            }
-            if v > mid[xx - 1]
-                && v > mid[xx + 1]
-                && v > up[xx - 1]
-                && v > up[xx]
-                && v > up[xx + 1]
-                && v > dn[xx - 1]
-                && v > dn[xx]
-                && v > dn[xx + 1]
-                && n < CELL_CANDIDATES
-            {
-                let (x, y) = (sx0 + xx, sy0 + yy);
-                // FAST score, ties ordered by circle contrast (< 1 in the fraction).
-                let contrast = fast::circle_contrast(img, x, y);
-                scratch.cell[n] = Candidate {
-                    x: x as u16,
-                    y: y as u16,
-                    response: f32::from(v) + contrast as f32 * (1.0 / 4096.0),
-                    selected: false,
-                };
-                n += 1;
-            }
-        }
     }
     n
+}
+
+/// Scores at threshold `t` of level rows `y0 − 1..=y1` (a row of cells and its ring) over the
+/// columns `EDGE_THRESHOLD − 1..=x_end` into the band: `scratch.blurred`, free until the level
+/// is blurred, with the level's stride (band row `r` holds level row `y0 − 1 + r`, indexed by
+/// level column; at most `height − 36` rows, so it always fits). `false` if it does not.
+fn fill_band<const P: usize, const W: usize, const C: usize>(
+    img: &ImageView<'_>,
+    grid: &Grid,
+    y0: usize,
+    y1: usize,
+    t: u8,
+    scratch: &mut OrbScratch<P, W, C>,
+) -> bool {
+    let (bx0, bx1, w) = (EDGE_THRESHOLD - 1, grid.x_end + 1, img.width());
+    let rows = y1 - y0 + 2;
+    if rows.saturating_mul(w) > P || bx1 > w || t == 0 {
+        return false;
+    }
+    for (r, row) in scratch.blurred[..rows * w].chunks_exact_mut(w).enumerate() {
+        fast::score_row(img, y0 - 1 + r, bx0, bx1, t, &mut row[bx0..bx1]);
+    }
+    true
+}
+
+/// [`detect_cell`] at the band's threshold, reading the scores [`fill_band`] left (band row 0 is
+/// level row `band_y0`).
+fn detect_cell_in_band<const P: usize, const W: usize, const C: usize>(
+    img: &ImageView<'_>,
+    (x0, y0, x1, y1): (usize, usize, usize, usize),
+    band_y0: usize,
+    scratch: &mut OrbScratch<P, W, C>,
+) -> usize {
+    let mut n = 0usize;
+    let w = img.width();
+    let OrbScratch { blurred, cell, .. } = scratch;
+    for y in y0..y1 {
+        let r = y - band_y0;
+        let (Some(up), Some(mid), Some(dn)) = (
+            blurred.get((r - 1) * w..r * w),
+            blurred.get(r * w..(r + 1) * w),
+            blurred.get((r + 1) * w..(r + 2) * w),
+        ) else {
+            break;
+        };
+        nms_row(img, [up, mid, dn], x0..x1, 0, y, cell, &mut n);
+    }
+    n
+}
+
+/// Strict 3×3 non-maximum suppression of one row: `rows` are the scores above, at and below
+/// it; index `i` in `cols` is level column `i + x_off` of level row `y`. Survivors are appended
+/// to `cell[*n..]` (responses = score + contrast/4096), in column order.
+fn nms_row(
+    img: &ImageView<'_>,
+    [up, mid, dn]: [&[u8]; 3],
+    cols: core::ops::Range<usize>,
+    x_off: usize,
+    y: usize,
+    cell: &mut [Candidate; CELL_CANDIDATES],
+    n: &mut usize,
+) {
+    let (lo, hi) = (cols.start, cols.end);
+    if lo == 0 || hi + 1 > mid.len().min(up.len()).min(dn.len()) {
+        return;
+    }
+    for xx in lo..hi {
+        let v = mid[xx];
+        if v == 0 {
+            continue;
+        }
+        if v > mid[xx - 1]
+            && v > mid[xx + 1]
+            && v > up[xx - 1]
+            && v > up[xx]
+            && v > up[xx + 1]
+            && v > dn[xx - 1]
+            && v > dn[xx]
+            && v > dn[xx + 1]
+            && *n < CELL_CANDIDATES
+        {
+            let x = x_off + xx;
+            // FAST score, ties ordered by circle contrast (< 1 in the fraction).
+            let contrast = fast::circle_contrast(img, x, y);
+            cell[*n] = Candidate {
+                x: x as u16,
+                y: y as u16,
+                response: f32::from(v) + contrast as f32 * (1.0 / 4096.0),
+                selected: false,
+            };
+            *n += 1;
+        }
+    }
 }
 
 #[cfg(test)]
