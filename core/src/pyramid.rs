@@ -314,8 +314,90 @@ fn coefficient(dst: usize, src_len: usize, ratio: f32) -> (usize, i32) {
 
 /// Bilinear resize of packed `src` (`sw × sh`) into packed `dst` (`dw × dh`), fixed point.
 ///
+/// On targets with vector units (x86-64, AArch64) this is [`resize_bilinear_rows`], elsewhere
+/// (Cortex-M, where its 16 KiB of row buffers would weigh on the stack)
+/// [`resize_bilinear_scalar`]; both give the same bytes (tested).
+///
 /// Preconditions (checked by the caller): `dw ≤ MAX_IMAGE_WIDTH`, buffers hold their images.
+#[inline]
 pub fn resize_bilinear(src: &[u8], sw: usize, sh: usize, dst: &mut [u8], dw: usize, dh: usize) {
+    if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) {
+        resize_bilinear_rows(src, sw, sh, dst, dw, dh);
+    } else {
+        resize_bilinear_scalar(src, sw, sh, dst, dw, dh);
+    }
+}
+
+/// [`resize_bilinear`] in two passes: each source row is filtered horizontally once (the same
+/// `u8 × 11-bit` products as the scalar kernel, exact in `u32`) into a two-row cache, and the
+/// vertical pass blends two cached rows lane-wise (vectorises). Same rounding, same bytes.
+pub fn resize_bilinear_rows(
+    src: &[u8],
+    sw: usize,
+    sh: usize,
+    dst: &mut [u8],
+    dw: usize,
+    dh: usize,
+) {
+    if sw == 0 || sh == 0 || dw == 0 || dh == 0 || dw > MAX_IMAGE_WIDTH {
+        return;
+    }
+    if src.len() < sw * sh || dst.len() < dw * dh {
+        return;
+    }
+    let rx = sw as f32 / dw as f32;
+    let ry = sh as f32 / dh as f32;
+    let mut xi = [0u16; MAX_IMAGE_WIDTH];
+    let mut xw = [0u16; MAX_IMAGE_WIDTH];
+    for x in 0..dw {
+        let (i, w) = coefficient(x, sw, rx);
+        xi[x] = i as u16;
+        xw[x] = w as u16;
+    }
+    let (xi, xw) = (&xi[..dw], &xw[..dw]);
+    // Horizontally filtered source rows, slot = row parity (the two rows a destination row
+    // blends are consecutive, or the same one at the bottom border).
+    let mut cache = [[0u32; MAX_IMAGE_WIDTH]; 2];
+    let mut cached = [usize::MAX; 2];
+    let hpass = |sy: usize, out: &mut [u32; MAX_IMAGE_WIDTH]| {
+        let r = &src[sy * sw..(sy + 1) * sw];
+        for ((o, &i0), &w1) in out[..dw].iter_mut().zip(xi).zip(xw) {
+            let i0 = usize::from(i0);
+            let i1 = (i0 + 1).min(sw - 1);
+            let (wx1, wx0) = (u32::from(w1), COEF_ONE as u32 - u32::from(w1));
+            let (a, b) = (
+                r.get(i0).copied().unwrap_or(0),
+                r.get(i1).copied().unwrap_or(0),
+            );
+            *o = u32::from(a) * wx0 + u32::from(b) * wx1;
+        }
+    };
+    for (y, out) in dst[..dw * dh].chunks_exact_mut(dw).enumerate() {
+        let (iy, wy1) = coefficient(y, sh, ry);
+        let iy1 = (iy + 1).min(sh - 1);
+        for sy in [iy, iy1] {
+            if cached[sy & 1] != sy {
+                hpass(sy, &mut cache[sy & 1]);
+                cached[sy & 1] = sy;
+            }
+        }
+        let (wy1, wy0) = (wy1 as u32, (COEF_ONE - wy1) as u32);
+        let (h0, h1) = (&cache[iy & 1][..dw], &cache[iy1 & 1][..dw]);
+        for ((o, &a), &b) in out.iter_mut().zip(h0).zip(h1) {
+            *o = ((a * wy0 + b * wy1 + (1 << (2 * COEF_BITS - 1))) >> (2 * COEF_BITS)) as u8;
+        }
+    }
+}
+
+/// [`resize_bilinear`] pixel by pixel (the portable reference).
+pub fn resize_bilinear_scalar(
+    src: &[u8],
+    sw: usize,
+    sh: usize,
+    dst: &mut [u8],
+    dw: usize,
+    dh: usize,
+) {
     if sw == 0 || sh == 0 || dw == 0 || dh == 0 || dw > MAX_IMAGE_WIDTH {
         return;
     }
@@ -401,6 +483,48 @@ mod tests {
         let mut dst = [0u8; 4];
         resize_bilinear(&src, 8, 1, &mut dst, 4, 1);
         assert_eq!(dst, [50, 50, 100, 20]);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+        #[test]
+        fn row_resize_is_bit_identical(
+            sw in 1usize..90,
+            sh in 1usize..40,
+            dw in 1usize..90,
+            dh in 1usize..40,
+            seed in 0u64..u64::MAX,
+        ) {
+            let mut rng = crate::rng::Rng::new(seed);
+            let src: std::vec::Vec<u8> = (0..sw * sh).map(|_| (rng.next_u32() >> 24) as u8).collect();
+            let mut a = std::vec![0u8; dw * dh];
+            let mut b = std::vec![1u8; dw * dh];
+            resize_bilinear_rows(&src, sw, sh, &mut a, dw, dh);
+            resize_bilinear_scalar(&src, sw, sh, &mut b, dw, dh);
+            proptest::prop_assert_eq!(a, b);
+        }
+    }
+
+    #[test]
+    fn row_resize_matches_on_pyramid_sizes() {
+        // The 1.2 chain from KITTI width, extreme pixels included.
+        let (mut w, mut h) = (1241usize, 60usize);
+        let mut src = std::vec![0u8; w * h];
+        crate::workload::test_pattern(&mut src, w, h, 3);
+        src[0] = 255;
+        src[w * h - 1] = 255;
+        for _ in 0..7 {
+            let (dw, dh) = (
+                (w as f32 / 1.2 + 0.5) as usize,
+                (h as f32 / 1.2 + 0.5) as usize,
+            );
+            let mut a = std::vec![0u8; dw * dh];
+            let mut b = std::vec![0u8; dw * dh];
+            resize_bilinear_rows(&src, w, h, &mut a, dw, dh);
+            resize_bilinear_scalar(&src, w, h, &mut b, dw, dh);
+            assert_eq!(a, b);
+            (src, w, h) = (a, dw, dh);
+        }
     }
 
     #[test]

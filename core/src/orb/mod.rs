@@ -812,7 +812,46 @@ fn nms_row(
     if lo == 0 || hi + 1 > mid.len().min(up.len()).min(dn.len()) {
         return;
     }
-    for xx in lo..hi {
+    // Lane-wise suppression over blocks of NMS_BLOCK columns (vectorises; a zero score never
+    // exceeds its neighbours). A block may read past `hi` (band rows span the level; only lanes
+    // before `hi` count); where the rows end first, the same test runs column by column.
+    let mut xx = lo;
+    while xx < hi && xx + NMS_BLOCK < mid.len().min(up.len()).min(dn.len()) {
+        let m = |s: &[u8], o: usize| -> [u8; NMS_BLOCK] {
+            s.get(o..)
+                .and_then(|s| s.first_chunk::<NMS_BLOCK>())
+                .copied()
+                .unwrap_or([0; NMS_BLOCK])
+        };
+        let (c, l, r) = (m(mid, xx), m(mid, xx - 1), m(mid, xx + 1));
+        let (ul, u, ur) = (m(up, xx - 1), m(up, xx), m(up, xx + 1));
+        let (dl, d, dr) = (m(dn, xx - 1), m(dn, xx), m(dn, xx + 1));
+        let lanes = NMS_BLOCK.min(hi - xx);
+        let mut keep = [0u8; NMS_BLOCK];
+        let mut any = 0u8;
+        for i in 0..NMS_BLOCK {
+            let v = c[i];
+            let k = (v > l[i])
+                & (v > r[i])
+                & (v > ul[i])
+                & (v > u[i])
+                & (v > ur[i])
+                & (v > dl[i])
+                & (v > d[i])
+                & (v > dr[i]);
+            keep[i] = u8::from(k);
+            any |= u8::from(k);
+        }
+        if any != 0 {
+            for (i, &k) in keep[..lanes].iter().enumerate() {
+                if k != 0 {
+                    nms_push(img, xx + i, x_off, y, c[i], cell, n);
+                }
+            }
+        }
+        xx += NMS_BLOCK;
+    }
+    for xx in xx..hi {
         let v = mid[xx];
         if v == 0 {
             continue;
@@ -825,20 +864,39 @@ fn nms_row(
             && v > dn[xx - 1]
             && v > dn[xx]
             && v > dn[xx + 1]
-            && *n < CELL_CANDIDATES
         {
-            let x = x_off + xx;
-            // FAST score, ties ordered by circle contrast (< 1 in the fraction).
-            let contrast = fast::circle_contrast(img, x, y);
-            cell[*n] = Candidate {
-                x: x as u16,
-                y: y as u16,
-                response: f32::from(v) + contrast as f32 * (1.0 / 4096.0),
-                selected: false,
-            };
-            *n += 1;
+            nms_push(img, xx, x_off, y, v, cell, n);
         }
     }
+}
+
+/// Columns per block of the lane-wise suppression in [`nms_row`].
+const NMS_BLOCK: usize = 32;
+
+/// Appends the local maximum of score `v` at column `xx + x_off` of row `y` (if there is room).
+#[inline]
+fn nms_push(
+    img: &ImageView<'_>,
+    xx: usize,
+    x_off: usize,
+    y: usize,
+    v: u8,
+    cell: &mut [Candidate; CELL_CANDIDATES],
+    n: &mut usize,
+) {
+    if *n >= CELL_CANDIDATES {
+        return;
+    }
+    let x = x_off + xx;
+    // FAST score, ties ordered by circle contrast (< 1 in the fraction).
+    let contrast = fast::circle_contrast(img, x, y);
+    cell[*n] = Candidate {
+        x: x as u16,
+        y: y as u16,
+        response: f32::from(v) + contrast as f32 * (1.0 / 4096.0),
+        selected: false,
+    };
+    *n += 1;
 }
 
 #[cfg(test)]
