@@ -315,7 +315,7 @@ fn coefficient(dst: usize, src_len: usize, ratio: f32) -> (usize, i32) {
 /// Bilinear resize of packed `src` (`sw × sh`) into packed `dst` (`dw × dh`), fixed point.
 ///
 /// On targets with vector units (x86-64, AArch64) this is [`resize_bilinear_rows`], elsewhere
-/// (Cortex-M, where its 16 KiB of row buffers would weigh on the stack)
+/// (Cortex-M, where its 40 KiB of row tables would weigh on the stack)
 /// [`resize_bilinear_scalar`]; both give the same bytes (tested).
 ///
 /// Preconditions (checked by the caller): `dw ≤ MAX_IMAGE_WIDTH`, buffers hold their images.
@@ -328,9 +328,11 @@ pub fn resize_bilinear(src: &[u8], sw: usize, sh: usize, dst: &mut [u8], dw: usi
     }
 }
 
-/// [`resize_bilinear`] in two passes: each source row is filtered horizontally once (the same
-/// `u8 × 11-bit` products as the scalar kernel, exact in `u32`) into a two-row cache, and the
-/// vertical pass blends two cached rows lane-wise (vectorises). Same rounding, same bytes.
+/// [`resize_bilinear`] in two passes per destination row: the two source rows are blended
+/// vertically over the whole row (`u8 × 11-bit` weights, exact in `u32`; vectorises), then each
+/// destination pixel blends two of those sums horizontally (index tables masked to the buffer,
+/// so no bounds checks; AVX2 gathers). The bilinear form has no intermediate rounding, so
+/// blending vertically first gives exactly the scalar kernel's integers: the same bytes.
 pub fn resize_bilinear_rows(
     src: &[u8],
     sw: usize,
@@ -339,7 +341,9 @@ pub fn resize_bilinear_rows(
     dw: usize,
     dh: usize,
 ) {
-    if sw == 0 || sh == 0 || dw == 0 || dh == 0 || dw > MAX_IMAGE_WIDTH {
+    const MASK: usize = MAX_IMAGE_WIDTH - 1;
+    const _: () = assert!(MAX_IMAGE_WIDTH.is_power_of_two());
+    if sw == 0 || sh == 0 || dw == 0 || dh == 0 || dw > MAX_IMAGE_WIDTH || sw > MAX_IMAGE_WIDTH {
         return;
     }
     if src.len() < sw * sh || dst.len() < dw * dh {
@@ -347,44 +351,30 @@ pub fn resize_bilinear_rows(
     }
     let rx = sw as f32 / dw as f32;
     let ry = sh as f32 / dh as f32;
-    let mut xi = [0u16; MAX_IMAGE_WIDTH];
-    let mut xw = [0u16; MAX_IMAGE_WIDTH];
+    let mut xi0 = [0u32; MAX_IMAGE_WIDTH];
+    let mut xi1 = [0u32; MAX_IMAGE_WIDTH];
+    let mut xw0 = [0u32; MAX_IMAGE_WIDTH];
+    let mut xw1 = [0u32; MAX_IMAGE_WIDTH];
     for x in 0..dw {
         let (i, w) = coefficient(x, sw, rx);
-        xi[x] = i as u16;
-        xw[x] = w as u16;
+        xi0[x] = i as u32;
+        xi1[x] = (i + 1).min(sw - 1) as u32;
+        xw1[x] = w as u32;
+        xw0[x] = (COEF_ONE - w) as u32;
     }
-    let (xi, xw) = (&xi[..dw], &xw[..dw]);
-    // Horizontally filtered source rows, slot = row parity (the two rows a destination row
-    // blends are consecutive, or the same one at the bottom border).
-    let mut cache = [[0u32; MAX_IMAGE_WIDTH]; 2];
-    let mut cached = [usize::MAX; 2];
-    let hpass = |sy: usize, out: &mut [u32; MAX_IMAGE_WIDTH]| {
-        let r = &src[sy * sw..(sy + 1) * sw];
-        for ((o, &i0), &w1) in out[..dw].iter_mut().zip(xi).zip(xw) {
-            let i0 = usize::from(i0);
-            let i1 = (i0 + 1).min(sw - 1);
-            let (wx1, wx0) = (u32::from(w1), COEF_ONE as u32 - u32::from(w1));
-            let (a, b) = (
-                r.get(i0).copied().unwrap_or(0),
-                r.get(i1).copied().unwrap_or(0),
-            );
-            *o = u32::from(a) * wx0 + u32::from(b) * wx1;
-        }
-    };
+    let mut vsum = [0u32; MAX_IMAGE_WIDTH];
     for (y, out) in dst[..dw * dh].chunks_exact_mut(dw).enumerate() {
         let (iy, wy1) = coefficient(y, sh, ry);
         let iy1 = (iy + 1).min(sh - 1);
-        for sy in [iy, iy1] {
-            if cached[sy & 1] != sy {
-                hpass(sy, &mut cache[sy & 1]);
-                cached[sy & 1] = sy;
-            }
-        }
         let (wy1, wy0) = (wy1 as u32, (COEF_ONE - wy1) as u32);
-        let (h0, h1) = (&cache[iy & 1][..dw], &cache[iy1 & 1][..dw]);
-        for ((o, &a), &b) in out.iter_mut().zip(h0).zip(h1) {
-            *o = ((a * wy0 + b * wy1 + (1 << (2 * COEF_BITS - 1))) >> (2 * COEF_BITS)) as u8;
+        let (r0, r1) = (&src[iy * sw..(iy + 1) * sw], &src[iy1 * sw..(iy1 + 1) * sw]);
+        for ((v, &a), &b) in vsum[..sw].iter_mut().zip(r0).zip(r1) {
+            *v = u32::from(a) * wy0 + u32::from(b) * wy1;
+        }
+        let it = out.iter_mut().zip(&xi0[..dw]).zip(&xi1[..dw]);
+        for (((o, &i0), &i1), (&w0, &w1)) in it.zip(xw0[..dw].iter().zip(&xw1[..dw])) {
+            let (a, b) = (vsum[i0 as usize & MASK], vsum[i1 as usize & MASK]);
+            *o = ((a * w0 + b * w1 + (1 << (2 * COEF_BITS - 1))) >> (2 * COEF_BITS)) as u8;
         }
     }
 }
