@@ -827,8 +827,8 @@ fn nms_row(
         let (ul, u, ur) = (m(up, xx - 1), m(up, xx), m(up, xx + 1));
         let (dl, d, dr) = (m(dn, xx - 1), m(dn, xx), m(dn, xx + 1));
         let lanes = NMS_BLOCK.min(hi - xx);
-        let mut keep = [0u8; NMS_BLOCK];
-        let mut any = 0u8;
+        // Local maxima as a bit mask over the lanes before `hi`, visited lowest first.
+        let mut keep = 0u32;
         for i in 0..NMS_BLOCK {
             let v = c[i];
             let k = (v > l[i])
@@ -839,14 +839,16 @@ fn nms_row(
                 & (v > dl[i])
                 & (v > d[i])
                 & (v > dr[i]);
-            keep[i] = u8::from(k);
-            any |= u8::from(k);
+            keep |= u32::from(k) << i;
         }
-        if any != 0 {
-            for (i, &k) in keep[..lanes].iter().enumerate() {
-                if k != 0 {
-                    nms_push(img, xx + i, x_off, y, c[i], cell, n);
-                }
+        if lanes < NMS_BLOCK {
+            keep &= (1u32 << lanes) - 1;
+        }
+        while keep != 0 {
+            let i = keep.trailing_zeros() as usize;
+            keep &= keep - 1;
+            if let Some(&v) = c.get(i) {
+                nms_push(img, xx + i, x_off, y, v, cell, n);
             }
         }
         xx += NMS_BLOCK;
@@ -871,7 +873,7 @@ fn nms_row(
 }
 
 /// Columns per block of the lane-wise suppression in [`nms_row`].
-const NMS_BLOCK: usize = 32;
+const NMS_BLOCK: usize = 32; // bits of the u32 lane mask
 
 /// Appends the local maximum of score `v` at column `xx + x_off` of row `y` (if there is room).
 #[inline]
