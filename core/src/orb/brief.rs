@@ -450,14 +450,15 @@ pub fn describe(
 ) -> Descriptor {
     let w = width as isize;
     let centre = (y * width + x) as isize;
+    // Flat offsets first (vectorises), then the samples; a negative index wraps to a huge
+    // `usize` and, like one past the end, reads as 0.
+    let mut off = [0isize; 512];
+    for ((o, &dx), &dy) in off.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
+        *o = centre + isize::from(dy) * w + isize::from(dx);
+    }
     let mut v = [0u8; 512];
-    for ((o, &dx), &dy) in v.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
-        let i = centre + isize::from(dy) * w + isize::from(dx);
-        *o = if i < 0 {
-            0
-        } else {
-            blurred.get(i as usize).copied().unwrap_or(0)
-        };
+    for (o, &i) in v.iter_mut().zip(off.iter()) {
+        *o = blurred.get(i as usize).copied().unwrap_or(0);
     }
     let mut d = [0u8; 32];
     for (byte, chunk) in d.iter_mut().zip(v.chunks_exact(16)) {
