@@ -452,12 +452,15 @@ pub fn describe(
     let centre = (y * width + x) as isize;
     // Flat offsets first (vectorises), then the samples; a negative index wraps to a huge
     // `usize` and, like one past the end, reads as 0.
-    let mut off = [0isize; 512];
+    // (|offset| ≤ 19·width + 19 fits i32 for any width the core accepts.)
+    let w32 = w as i32;
+    let mut off = [0i32; 512];
     for ((o, &dx), &dy) in off.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
-        *o = centre + isize::from(dy) * w + isize::from(dx);
+        *o = i32::from(dy) * w32 + i32::from(dx);
     }
     let mut v = [0u8; 512];
-    for (o, &i) in v.iter_mut().zip(off.iter()) {
+    for (o, &k) in v.iter_mut().zip(off.iter()) {
+        let i = centre + k as isize;
         *o = blurred.get(i as usize).copied().unwrap_or(0);
     }
     let mut d = [0u8; 32];

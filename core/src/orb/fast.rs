@@ -170,22 +170,19 @@ fn block(rows: &[&[u8]; 7], bx: usize, t: u8, out: &mut [u8; BLOCK]) {
     let p: [&[u8; BLOCK]; 16] = core::array::from_fn(at);
     let bright = arc_lanes(&p, &hi, true);
     let dark = arc_lanes(&p, &lo, false);
-    // Corner lanes as a bit mask (one byte compare and mask extraction), then the score on
-    // those lanes only.
-    let mut corners = 0u32;
+    // Corner lanes (0/1 bytes), then the score on those lanes only.
+    let mut corner = [0u8; BLOCK];
     for i in 0..BLOCK {
-        corners |= u32::from((bright[i] | dark[i]) != 0) << i;
+        corner[i] = bright[i] | dark[i];
     }
     *out = Z;
-    while corners != 0 {
-        let i = corners.trailing_zeros() as usize;
-        corners &= corners - 1;
+    super::for_each_set_lane(&corner, BLOCK, |i| {
         if let (Some(o), Some(&cv)) = (out.get_mut(i), c.get(i)) {
             let ci = i16::from(cv);
             let d: [i16; 16] = core::array::from_fn(|k| i16::from(p[k][i]) - ci);
             *o = score_from_diffs(&d);
         }
-    }
+    });
 }
 
 /// Per lane 1 where the circle `p` holds a 9-arc all `> th` (`bright`) or all `< th`, else 0.

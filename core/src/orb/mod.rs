@@ -827,30 +827,27 @@ fn nms_row(
         let (ul, u, ur) = (m(up, xx - 1), m(up, xx), m(up, xx + 1));
         let (dl, d, dr) = (m(dn, xx - 1), m(dn, xx), m(dn, xx + 1));
         let lanes = NMS_BLOCK.min(hi - xx);
-        // Local maxima as a bit mask over the lanes before `hi`, visited lowest first.
-        let mut keep = 0u32;
+        // Local maxima lane-wise (0/1 bytes), then visited lowest first through the nonzero
+        // bytes of four u64 words (no lane-by-lane branch).
+        let mut keep = [0u8; NMS_BLOCK];
         for i in 0..NMS_BLOCK {
             let v = c[i];
-            let k = (v > l[i])
-                & (v > r[i])
-                & (v > ul[i])
-                & (v > u[i])
-                & (v > ur[i])
-                & (v > dl[i])
-                & (v > d[i])
-                & (v > dr[i]);
-            keep |= u32::from(k) << i;
+            keep[i] = u8::from(
+                (v > l[i])
+                    & (v > r[i])
+                    & (v > ul[i])
+                    & (v > u[i])
+                    & (v > ur[i])
+                    & (v > dl[i])
+                    & (v > d[i])
+                    & (v > dr[i]),
+            );
         }
-        if lanes < NMS_BLOCK {
-            keep &= (1u32 << lanes) - 1;
-        }
-        while keep != 0 {
-            let i = keep.trailing_zeros() as usize;
-            keep &= keep - 1;
+        for_each_set_lane(&keep, lanes, |i| {
             if let Some(&v) = c.get(i) {
                 nms_push(img, xx + i, x_off, y, v, cell, n);
             }
-        }
+        });
         xx += NMS_BLOCK;
     }
     for xx in xx..hi {
@@ -868,6 +865,23 @@ fn nms_row(
             && v > dn[xx + 1]
         {
             nms_push(img, xx, x_off, y, v, cell, n);
+        }
+    }
+}
+
+/// Calls `f(i)` for every `i < lanes` with `flags[i] != 0`, in increasing order.
+#[inline]
+pub(crate) fn for_each_set_lane(flags: &[u8; 32], lanes: usize, mut f: impl FnMut(usize)) {
+    for (w, word) in flags.chunks_exact(8).enumerate() {
+        let mut bits = u64::from_le_bytes([
+            word[0], word[1], word[2], word[3], word[4], word[5], word[6], word[7],
+        ]);
+        while bits != 0 {
+            let i = w * 8 + (bits.trailing_zeros() / 8) as usize;
+            bits &= !(0xFFu64 << ((bits.trailing_zeros() / 8) * 8));
+            if i < lanes {
+                f(i);
+            }
         }
     }
 }
