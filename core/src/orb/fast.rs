@@ -6,10 +6,12 @@
 //! min |p − c| over the arc, minus 1`. Non-maximum suppression keeps a corner whose score is
 //! strictly greater than the scores of its 8 neighbours (non-corners score 0).
 //!
-//! The segment test first rejects, branch-free over a whole row, pixels without a run of four
-//! on both the even and the odd circle pixels (any 9-arc contains both), then checks the 9-run
-//! exactly on 16-bit brightness masks; the score is computed for corners only. Everything is
-//! integer arithmetic.
+//! Two kernels give the same bytes (tested, proptest): [`score_row_blocks`] (x86-64, AArch64)
+//! runs the exact segment test lane-wise over blocks of 32 pixels, autovectorised, after a
+//! compass-pixel rejection per block; [`score_row_scalar`] (Cortex-M, and the reference) first
+//! rejects, branch-free over the row, pixels without a run of four on both the even and the odd
+//! circle pixels (any 9-arc contains both), then checks the 9-run exactly on 16-bit brightness
+//! masks. Both compute the score for corners only. Everything is integer arithmetic.
 
 use crate::image::ImageView;
 
@@ -115,14 +117,21 @@ pub fn score_row_blocks(
     }
     let out = &mut out[..n];
     let rows: [&[u8]; 7] = core::array::from_fn(|k| img.row(y + k - FAST_RADIUS));
+    // Circle pixel `k` of column `x0 + j` is `circle[k][j]`; the centre is `centre[j]`.
+    let circle: [&[u8]; 16] = core::array::from_fn(|k| {
+        let (dx, dy) = CIRCLE[k];
+        let r = rows[(3 + dy) as usize];
+        r.get((x0 as isize + isize::from(dx)) as usize..)
+            .unwrap_or(&[])
+    });
+    let centre = rows[3].get(x0..).unwrap_or(&[]);
     let mut start = 0usize;
     loop {
-        let bx = x0 + start;
         if let Some(o) = out
             .get_mut(start..start + BLOCK)
             .and_then(|s| s.first_chunk_mut::<BLOCK>())
         {
-            block(&rows, bx, t, o);
+            block(&circle, centre, start, t, o);
         }
         if start + BLOCK >= n {
             break;
@@ -131,20 +140,18 @@ pub fn score_row_blocks(
     }
 }
 
-/// One block of [`score_row_blocks`] at columns `bx..bx + BLOCK`.
+/// One block of [`score_row_blocks`] at offsets `j..j + BLOCK` of the row slices.
 #[inline]
-fn block(rows: &[&[u8]; 7], bx: usize, t: u8, out: &mut [u8; BLOCK]) {
+fn block(circle: &[&[u8]; 16], centre: &[u8], j: usize, t: u8, out: &mut [u8; BLOCK]) {
     const Z: [u8; BLOCK] = [0; BLOCK];
-    let at = |i: usize| -> &[u8; BLOCK] {
-        let (dx, dy) = CIRCLE[i];
-        let r = rows[(3 + dy) as usize];
-        let s = (bx as isize + isize::from(dx)) as usize;
-        r.get(s..)
+    let at = |k: usize| -> &[u8; BLOCK] {
+        circle[k]
+            .get(j..)
             .and_then(|s| s.first_chunk::<BLOCK>())
             .unwrap_or(&Z)
     };
-    let c = rows[3]
-        .get(bx..)
+    let c = centre
+        .get(j..)
         .and_then(|s| s.first_chunk::<BLOCK>())
         .unwrap_or(&Z);
     let mut hi = [0u8; BLOCK];
