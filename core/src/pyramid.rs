@@ -370,8 +370,80 @@ fn coefficient(dst: usize, src_len: usize, ratio: f32) -> (usize, i32) {
 
 /// Bilinear resize of packed `src` (`sw × sh`) into packed `dst` (`dw × dh`), fixed point.
 ///
+/// On targets with vector units (x86-64, AArch64) this is [`resize_bilinear_rows`], elsewhere
+/// (Cortex-M, where its 40 KiB of row tables would weigh on the stack)
+/// [`resize_bilinear_scalar`]; both give the same bytes (tested).
+///
 /// Preconditions (checked by the caller): `dw ≤ MAX_IMAGE_WIDTH`, buffers hold their images.
+#[inline]
 pub fn resize_bilinear(src: &[u8], sw: usize, sh: usize, dst: &mut [u8], dw: usize, dh: usize) {
+    if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) {
+        resize_bilinear_rows(src, sw, sh, dst, dw, dh);
+    } else {
+        resize_bilinear_scalar(src, sw, sh, dst, dw, dh);
+    }
+}
+
+/// [`resize_bilinear`] in two passes per destination row: the two source rows are blended
+/// vertically over the whole row (`u8 × 11-bit` weights, exact in `u32`; vectorises), then each
+/// destination pixel blends two of those sums horizontally (index tables masked to the buffer,
+/// so no bounds checks; AVX2 gathers). The bilinear form has no intermediate rounding, so
+/// blending vertically first gives exactly the scalar kernel's integers: the same bytes.
+pub fn resize_bilinear_rows(
+    src: &[u8],
+    sw: usize,
+    sh: usize,
+    dst: &mut [u8],
+    dw: usize,
+    dh: usize,
+) {
+    const MASK: usize = MAX_IMAGE_WIDTH - 1;
+    const _: () = assert!(MAX_IMAGE_WIDTH.is_power_of_two());
+    if sw == 0 || sh == 0 || dw == 0 || dh == 0 || dw > MAX_IMAGE_WIDTH || sw > MAX_IMAGE_WIDTH {
+        return;
+    }
+    if src.len() < sw * sh || dst.len() < dw * dh {
+        return;
+    }
+    let rx = sw as f32 / dw as f32;
+    let ry = sh as f32 / dh as f32;
+    let mut xi0 = [0u32; MAX_IMAGE_WIDTH];
+    let mut xi1 = [0u32; MAX_IMAGE_WIDTH];
+    let mut xw0 = [0u32; MAX_IMAGE_WIDTH];
+    let mut xw1 = [0u32; MAX_IMAGE_WIDTH];
+    for x in 0..dw {
+        let (i, w) = coefficient(x, sw, rx);
+        xi0[x] = i as u32;
+        xi1[x] = (i + 1).min(sw - 1) as u32;
+        xw1[x] = w as u32;
+        xw0[x] = (COEF_ONE - w) as u32;
+    }
+    let mut vsum = [0u32; MAX_IMAGE_WIDTH];
+    for (y, out) in dst[..dw * dh].chunks_exact_mut(dw).enumerate() {
+        let (iy, wy1) = coefficient(y, sh, ry);
+        let iy1 = (iy + 1).min(sh - 1);
+        let (wy1, wy0) = (wy1 as u32, (COEF_ONE - wy1) as u32);
+        let (r0, r1) = (&src[iy * sw..(iy + 1) * sw], &src[iy1 * sw..(iy1 + 1) * sw]);
+        for ((v, &a), &b) in vsum[..sw].iter_mut().zip(r0).zip(r1) {
+            *v = u32::from(a) * wy0 + u32::from(b) * wy1;
+        }
+        let it = out.iter_mut().zip(&xi0[..dw]).zip(&xi1[..dw]);
+        for (((o, &i0), &i1), (&w0, &w1)) in it.zip(xw0[..dw].iter().zip(&xw1[..dw])) {
+            let (a, b) = (vsum[i0 as usize & MASK], vsum[i1 as usize & MASK]);
+            *o = ((a * w0 + b * w1 + (1 << (2 * COEF_BITS - 1))) >> (2 * COEF_BITS)) as u8;
+        }
+    }
+}
+
+/// [`resize_bilinear`] pixel by pixel (the portable reference).
+pub fn resize_bilinear_scalar(
+    src: &[u8],
+    sw: usize,
+    sh: usize,
+    dst: &mut [u8],
+    dw: usize,
+    dh: usize,
+) {
     if sw == 0 || sh == 0 || dw == 0 || dh == 0 || dw > MAX_IMAGE_WIDTH {
         return;
     }
@@ -481,6 +553,48 @@ mod tests {
         let mut dst = [0u8; 4];
         resize_bilinear(&src, 8, 1, &mut dst, 4, 1);
         assert_eq!(dst, [50, 50, 100, 20]);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+        #[test]
+        fn row_resize_is_bit_identical(
+            sw in 1usize..90,
+            sh in 1usize..40,
+            dw in 1usize..90,
+            dh in 1usize..40,
+            seed in 0u64..u64::MAX,
+        ) {
+            let mut rng = crate::rng::Rng::new(seed);
+            let src: std::vec::Vec<u8> = (0..sw * sh).map(|_| (rng.next_u32() >> 24) as u8).collect();
+            let mut a = std::vec![0u8; dw * dh];
+            let mut b = std::vec![1u8; dw * dh];
+            resize_bilinear_rows(&src, sw, sh, &mut a, dw, dh);
+            resize_bilinear_scalar(&src, sw, sh, &mut b, dw, dh);
+            proptest::prop_assert_eq!(a, b);
+        }
+    }
+
+    #[test]
+    fn row_resize_matches_on_pyramid_sizes() {
+        // The 1.2 chain from KITTI width, extreme pixels included.
+        let (mut w, mut h) = (1241usize, 60usize);
+        let mut src = std::vec![0u8; w * h];
+        crate::workload::test_pattern(&mut src, w, h, 3);
+        src[0] = 255;
+        src[w * h - 1] = 255;
+        for _ in 0..7 {
+            let (dw, dh) = (
+                (w as f32 / 1.2 + 0.5) as usize,
+                (h as f32 / 1.2 + 0.5) as usize,
+            );
+            let mut a = std::vec![0u8; dw * dh];
+            let mut b = std::vec![0u8; dw * dh];
+            resize_bilinear_rows(&src, w, h, &mut a, dw, dh);
+            resize_bilinear_scalar(&src, w, h, &mut b, dw, dh);
+            assert_eq!(a, b);
+            (src, w, h) = (a, dw, dh);
+        }
     }
 
     #[test]
