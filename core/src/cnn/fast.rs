@@ -382,19 +382,8 @@ pub fn pointwise_mcu(
     let Some(d) = Decoded::new(layer).filter(|_| cin <= MAX_FAST_CHANNELS) else {
         return ops::pointwise(src, s, out, cout, layer);
     };
-    let os = Shape::new(s.h, s.w, cout);
-    let n_in = s.len().ok_or(KernelError)?;
-    let n_out = os.len().ok_or(KernelError)?;
-    if s.is_empty()
-        || cout == 0
-        || layer.stride != 1
-        || src.len() < n_in
-        || out.len() < n_out
-        || Some(layer.weights.len()) != cout.checked_mul(cin)
-        || layer.channels.len() != cout
-    {
-        return Err(KernelError);
-    }
+    let os = ops::check_pointwise(src.len(), s, out.len(), cout, layer)?;
+    let (n_in, n_out) = (s.len().ok_or(KernelError)?, os.len().ok_or(KernelError)?);
     let mut x = [0i16; MAX_FAST_CHANNELS];
     let x = &mut x[..cin];
     let zp = layer.in_zp;

@@ -280,6 +280,26 @@ pub fn depthwise3x3(
     Ok(os)
 }
 
+/// Validates a pointwise (1×1) convolution of `src_shape` (in `src_len` values) to `cout`
+/// channels (into `out_len` values) against `layer`; returns the output shape. Shared by the
+/// reference and the fast kernels so that all of them accept exactly the same calls.
+pub(crate) fn check_pointwise(
+    src_len: usize,
+    src_shape: Shape,
+    out_len: usize,
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
+    let os = Shape::new(src_shape.h, src_shape.w, cout);
+    check(!src_shape.is_empty() && cout > 0 && layer.stride == 1)?;
+    check(src_shape.len().is_some_and(|n| n <= src_len))?;
+    check(os.len().is_some_and(|n| n <= out_len))?;
+    check(
+        Some(layer.weights.len()) == cout.checked_mul(src_shape.c) && layer.channels.len() == cout,
+    )?;
+    Ok(os)
+}
+
 /// Pointwise (1×1) convolution, `src_shape.c → cout`, reference kernel.
 pub fn pointwise(
     src: &[i8],
@@ -289,11 +309,7 @@ pub fn pointwise(
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
     let cin = src_shape.c;
-    let os = Shape::new(src_shape.h, src_shape.w, cout);
-    check(!src_shape.is_empty() && cout > 0 && layer.stride == 1)?;
-    check(src_shape.len().is_some_and(|n| n <= src.len()))?;
-    check(os.len().is_some_and(|n| n <= out.len()))?;
-    check(Some(layer.weights.len()) == cout.checked_mul(cin) && layer.channels.len() == cout)?;
+    let os = check_pointwise(src.len(), src_shape, out.len(), cout, layer)?;
     for p in 0..src_shape.h * src_shape.w {
         for co in 0..cout {
             let (bias, m) = layer.channels.get(co);

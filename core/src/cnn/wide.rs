@@ -178,19 +178,8 @@ pub fn pointwise(
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
     let cin = s.c;
-    let os = Shape::new(s.h, s.w, cout);
-    let n_in = s.len().ok_or(KernelError)?;
-    let n_out = os.len().ok_or(KernelError)?;
-    if s.is_empty()
-        || cout == 0
-        || layer.stride != 1
-        || src.len() < n_in
-        || out.len() < n_out
-        || Some(layer.weights.len()) != cout.checked_mul(cin)
-        || layer.channels.len() != cout
-    {
-        return Err(KernelError);
-    }
+    let os = ops::check_pointwise(src.len(), s, out.len(), cout, layer)?;
+    let (n_in, n_out) = (s.len().ok_or(KernelError)?, os.len().ok_or(KernelError)?);
     let cp = cout.div_ceil(LANES) * LANES;
     if cin > MAX_WIDE_CHANNELS || cout > MAX_WIDE_CHANNELS || cin * cp > MAX_WIDE_WEIGHTS {
         return fast::pointwise_mcu(src, s, out, cout, layer);
