@@ -36,6 +36,26 @@ impl Write for Out {
     }
 }
 
+/// Installs the HardFault and panic handlers every binary of this crate uses: print the cause and
+/// exit QEMU with failure, so a fault or a panic never hangs the emulator. Invoke once per binary
+/// (`ivslam_firmware_sim::fail_handlers!();`).
+#[macro_export]
+macro_rules! fail_handlers {
+    () => {
+        #[cortex_m_rt::exception]
+        unsafe fn HardFault(frame: &cortex_m_rt::ExceptionFrame) -> ! {
+            cortex_m_semihosting::hprintln!("error: HardFault at pc={:#010x}", frame.pc());
+            $crate::fail("hardfault")
+        }
+
+        #[panic_handler]
+        fn panic(info: &core::panic::PanicInfo) -> ! {
+            cortex_m_semihosting::hprintln!("error: panic: {}", info);
+            $crate::fail("panic")
+        }
+    };
+}
+
 /// Prints `error: msg` and `status = failed`, and exits with failure.
 pub fn fail(msg: &str) -> ! {
     hprintln!("error: {}", msg);

@@ -23,7 +23,7 @@
 #![no_main]
 
 use core::ptr::addr_of_mut;
-use cortex_m_rt::{entry, exception, ExceptionFrame};
+use cortex_m_rt::entry;
 use cortex_m_semihosting::hprintln;
 use ivslam_core::workload::{self, Workspace};
 use ivslam_firmware_sim::{
@@ -80,14 +80,4 @@ fn main() -> ! {
     succeed()
 }
 
-#[exception]
-unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
-    hprintln!("error: HardFault at pc={:#010x}", frame.pc());
-    fail("hardfault")
-}
-
-#[panic_handler]
-fn panic(info: &core::panic::PanicInfo) -> ! {
-    hprintln!("error: panic: {}", info);
-    fail("panic")
-}
+ivslam_firmware_sim::fail_handlers!();

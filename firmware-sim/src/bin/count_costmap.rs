@@ -21,7 +21,7 @@
 
 use core::ptr::addr_of_mut;
 use cortex_m::peripheral::DWT;
-use cortex_m_rt::{entry, exception, ExceptionFrame};
+use cortex_m_rt::{entry, exception};
 use cortex_m_semihosting::hprintln;
 use ivslam_core::image::ImageView;
 use ivslam_core::workload::{self, Workspace};
@@ -135,14 +135,4 @@ fn kernels(ws: &mut Workspace) -> [(&'static str, u64, u64); 3] {
     ]
 }
 
-#[exception]
-unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
-    hprintln!("error: HardFault at pc={:#010x}", frame.pc());
-    fail("hardfault")
-}
-
-#[panic_handler]
-fn panic(info: &core::panic::PanicInfo) -> ! {
-    hprintln!("error: panic: {}", info);
-    fail("panic")
-}
+ivslam_firmware_sim::fail_handlers!();

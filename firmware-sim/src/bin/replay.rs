@@ -25,7 +25,7 @@
 #![no_main]
 
 use core::ptr::addr_of_mut;
-use cortex_m_rt::{entry, exception, ExceptionFrame};
+use cortex_m_rt::{entry, exception};
 use cortex_m_semihosting::hprintln;
 use ivslam_core::camera::StereoCamera;
 use ivslam_core::preset::qvga;
@@ -75,14 +75,4 @@ fn SysTick() {
     clock::on_systick();
 }
 
-#[exception]
-unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
-    hprintln!("error: HardFault at pc={:#010x}", frame.pc());
-    fail("hardfault")
-}
-
-#[panic_handler]
-fn panic(info: &core::panic::PanicInfo) -> ! {
-    hprintln!("error: panic: {}", info);
-    fail("panic")
-}
+ivslam_firmware_sim::fail_handlers!();
