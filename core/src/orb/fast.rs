@@ -7,11 +7,12 @@
 //! strictly greater than the scores of its 8 neighbours (non-corners score 0).
 //!
 //! Two kernels give the same bytes (tested, proptest): [`score_row_blocks`] (x86-64, AArch64)
-//! runs the exact segment test lane-wise over blocks of 32 pixels, autovectorised, after a
-//! compass-pixel rejection per block; [`score_row_scalar`] (Cortex-M, and the reference) first
-//! rejects, branch-free over the row, pixels without a run of four on both the even and the odd
-//! circle pixels (any 9-arc contains both), then checks the 9-run exactly on 16-bit brightness
-//! masks. Both compute the score for corners only. Everything is integer arithmetic.
+//! computes the score itself lane-wise over blocks of 32 pixels, autovectorised, after a
+//! compass-pixel rejection per block (a pixel is a corner at `t` exactly when its score is at
+//! least `t`); [`score_row_scalar`] (Cortex-M, and the reference) first rejects, branch-free
+//! over the row, pixels without a run of four on both the even and the odd circle pixels (any
+//! 9-arc contains both), then checks the 9-run exactly on 16-bit brightness masks and scores the
+//! corners only. Everything is integer arithmetic.
 
 use crate::image::ImageView;
 
@@ -95,13 +96,13 @@ pub fn score_row(img: &ImageView<'_>, y: usize, x0: usize, x1: usize, t: u8, out
     }
 }
 
-/// [`score_row`] in blocks of [`BLOCK`] pixels, written for autovectorisation: per block the
-/// 16 circle pixels are compared with `c ± t` lane-wise (bytes, saturating), blocks where no
-/// pixel has two circle-adjacent of the pixels 0, 4, 8, 12 on one side are skipped (every 9-arc
-/// holds two of them), and the exact 9-arc test runs lane-wise by doubling windows
-/// (`a2 = b_k ∧ b_k+1`, `a4`, `a8`, `a9 = a8 ∧ b_k+8`). Only the corners that survive get the
-/// (scalar) score. The last partial block overlaps the one before it; rows shorter than a block
-/// use [`score_row_scalar`].
+/// [`score_row`] in blocks of [`BLOCK`] pixels, written for autovectorisation: blocks where no
+/// pixel has two circle-adjacent of the pixels 0, 4, 8, 12 beyond `c ± t` on one side are
+/// skipped (every 9-arc holds two of them); in the others the score runs lane-wise on the
+/// saturated differences `sat(p − c)` and `sat(c − p)` (bytes), arc minima by doubling windows
+/// (`m2 = min(d_k, d_k+1)`, `m4`, `m8`, `m9 = min(m8, d_k+8)`), the best arc per side, and
+/// lanes scoring below `t` are zeroed. The last partial block overlaps the one before it; rows
+/// shorter than a block use [`score_row_scalar`].
 pub fn score_row_blocks(
     img: &ImageView<'_>,
     y: usize,
@@ -125,13 +126,18 @@ pub fn score_row_blocks(
             .unwrap_or(&[])
     });
     let centre = rows[3].get(x0..).unwrap_or(&[]);
+    let mut scratch = Scratch {
+        d: [[0; BLOCK]; 16],
+        m2: [[0; BLOCK]; 16],
+        m4: [[0; BLOCK]; 16],
+    };
     let mut start = 0usize;
     loop {
         if let Some(o) = out
             .get_mut(start..start + BLOCK)
             .and_then(|s| s.first_chunk_mut::<BLOCK>())
         {
-            block(&circle, centre, start, t, o);
+            block(&circle, centre, start, t, &mut scratch, o);
         }
         if start + BLOCK >= n {
             break;
@@ -142,7 +148,14 @@ pub fn score_row_blocks(
 
 /// One block of [`score_row_blocks`] at offsets `j..j + BLOCK` of the row slices.
 #[inline]
-fn block(circle: &[&[u8]; 16], centre: &[u8], j: usize, t: u8, out: &mut [u8; BLOCK]) {
+fn block(
+    circle: &[&[u8]; 16],
+    centre: &[u8],
+    j: usize,
+    t: u8,
+    scratch: &mut Scratch,
+    out: &mut [u8; BLOCK],
+) {
     const Z: [u8; BLOCK] = [0; BLOCK];
     let at = |k: usize| -> &[u8; BLOCK] {
         circle[k]
@@ -154,73 +167,90 @@ fn block(circle: &[&[u8]; 16], centre: &[u8], j: usize, t: u8, out: &mut [u8; BL
         .get(j..)
         .and_then(|s| s.first_chunk::<BLOCK>())
         .unwrap_or(&Z);
-    let mut hi = [0u8; BLOCK];
-    let mut lo = [0u8; BLOCK];
-    for i in 0..BLOCK {
-        hi[i] = c[i].saturating_add(t);
-        lo[i] = c[i].saturating_sub(t);
-    }
+    let hi = lanes(|i| c[i].saturating_add(t));
+    let lo = lanes(|i| c[i].saturating_sub(t));
     // Quick rejection on the compass pixels 0, 4, 8, 12.
     let (p0, p4, p8, p12) = (at(0), at(4), at(8), at(12));
-    let mut any = 0u8;
+    let (mut any_bright, mut any_dark) = (0u8, 0u8);
     for i in 0..BLOCK {
         let b = [p0[i] > hi[i], p4[i] > hi[i], p8[i] > hi[i], p12[i] > hi[i]];
         let d = [p0[i] < lo[i], p4[i] < lo[i], p8[i] < lo[i], p12[i] < lo[i]];
-        let bright = (b[0] & b[1]) | (b[1] & b[2]) | (b[2] & b[3]) | (b[3] & b[0]);
-        let dark = (d[0] & d[1]) | (d[1] & d[2]) | (d[2] & d[3]) | (d[3] & d[0]);
-        any |= u8::from(bright | dark);
+        any_bright |= u8::from((b[0] & b[1]) | (b[1] & b[2]) | (b[2] & b[3]) | (b[3] & b[0]));
+        any_dark |= u8::from((d[0] & d[1]) | (d[1] & d[2]) | (d[2] & d[3]) | (d[3] & d[0]));
     }
-    if any == 0 {
+    if any_bright | any_dark == 0 {
         *out = Z;
         return;
     }
+    // The score lane-wise on saturated differences: `sat(p − c)` for the bright side and
+    // `sat(c − p)` for the dark one, arc minima by doubling windows, the best arc per side.
+    // A pixel is a corner at `t` exactly when its score is at least `t` (an arc all `> c + t`
+    // has minimum difference `≥ t + 1`), so no separate segment test is needed.
+    // A side whose compass test failed on every lane has no corner in the block (its score is
+    // below `t + 1` on every lane), so it is left at 0.
     let p: [&[u8; BLOCK]; 16] = core::array::from_fn(at);
-    let bright = arc_lanes(&p, &hi, true);
-    let dark = arc_lanes(&p, &lo, false);
-    // Corner lanes (0/1 bytes), then the score on those lanes only.
-    let mut corner = [0u8; BLOCK];
-    for i in 0..BLOCK {
-        corner[i] = bright[i] | dark[i];
-    }
-    *out = Z;
-    super::for_each_set_lane(&corner, BLOCK, |i| {
-        if let (Some(o), Some(&cv)) = (out.get_mut(i), c.get(i)) {
-            let ci = i16::from(cv);
-            let d: [i16; 16] = core::array::from_fn(|k| i16::from(p[k][i]) - ci);
-            *o = score_from_diffs(&d);
+    let mut bright = Z;
+    let mut dark = Z;
+    let Scratch { d, m2, m4 } = scratch;
+    if any_bright != 0 {
+        for k in 0..16 {
+            for i in 0..BLOCK {
+                d[k][i] = p[k][i].saturating_sub(c[i]);
+            }
         }
-    });
+        bright = best_arc_min(d, m2, m4);
+    }
+    if any_dark != 0 {
+        for k in 0..16 {
+            for i in 0..BLOCK {
+                d[k][i] = c[i].saturating_sub(p[k][i]);
+            }
+        }
+        dark = best_arc_min(d, m2, m4);
+    }
+    for i in 0..BLOCK {
+        let s = bright[i].max(dark[i]).saturating_sub(1);
+        out[i] = if s >= t { s } else { 0 };
+    }
 }
 
-/// Per lane 1 where the circle `p` holds a 9-arc all `> th` (`bright`) or all `< th`, else 0.
+/// Working arrays of [`block`], kept across the blocks of a row (written before they are read,
+/// so they are not cleared per block).
+struct Scratch {
+    d: [[u8; BLOCK]; 16],
+    m2: [[u8; BLOCK]; 16],
+    m4: [[u8; BLOCK]; 16],
+}
+
+/// A block of lanes, lane `i` computed by `f(i)`.
 #[inline(always)]
-fn arc_lanes(p: &[&[u8; BLOCK]; 16], th: &[u8; BLOCK], bright: bool) -> [u8; BLOCK] {
-    let mut b = [[0u8; BLOCK]; 16];
+fn lanes(f: impl FnMut(usize) -> u8) -> [u8; BLOCK] {
+    core::array::from_fn(f)
+}
+
+/// Per lane, the largest minimum of `d` over the 16 circular 9-arcs (`d[k..k + 9]`), by
+/// doubling windows: `m2 = min(d_k, d_k+1)`, `m4 = min(m2_k, m2_k+2)`, `m9 = min(m4_k, m4_k+4,
+/// d_k+8)`; `m2` and `m4` are working space.
+#[inline(always)]
+fn best_arc_min(
+    d: &[[u8; BLOCK]; 16],
+    m2: &mut [[u8; BLOCK]; 16],
+    m4: &mut [[u8; BLOCK]; 16],
+) -> [u8; BLOCK] {
     for k in 0..16 {
         for i in 0..BLOCK {
-            b[k][i] = u8::from(if bright {
-                p[k][i] > th[i]
-            } else {
-                p[k][i] < th[i]
-            });
+            m2[k][i] = d[k][i].min(d[(k + 1) % 16][i]);
         }
     }
-    let mut a2 = [[0u8; BLOCK]; 16];
     for k in 0..16 {
         for i in 0..BLOCK {
-            a2[k][i] = b[k][i] & b[(k + 1) % 16][i];
-        }
-    }
-    let mut a4 = [[0u8; BLOCK]; 16];
-    for k in 0..16 {
-        for i in 0..BLOCK {
-            a4[k][i] = a2[k][i] & a2[(k + 2) % 16][i];
+            m4[k][i] = m2[k][i].min(m2[(k + 2) % 16][i]);
         }
     }
     let mut r = [0u8; BLOCK];
     for k in 0..16 {
         for i in 0..BLOCK {
-            r[i] |= a4[k][i] & a4[(k + 4) % 16][i] & b[(k + 8) % 16][i];
+            r[i] = r[i].max(m4[k][i].min(m4[(k + 4) % 16][i]).min(d[(k + 8) % 16][i]));
         }
     }
     r

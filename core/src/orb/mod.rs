@@ -823,7 +823,13 @@ fn nms_row(
                 .copied()
                 .unwrap_or([0; NMS_BLOCK])
         };
-        let (c, l, r) = (m(mid, xx), m(mid, xx - 1), m(mid, xx + 1));
+        let c = m(mid, xx);
+        // Most blocks hold no corner at all (zero scores never survive): skip them.
+        if u64::from_ne_bytes(fold_or(&c)) == 0 {
+            xx += NMS_BLOCK;
+            continue;
+        }
+        let (l, r) = (m(mid, xx - 1), m(mid, xx + 1));
         let (ul, u, ur) = (m(up, xx - 1), m(up, xx), m(up, xx + 1));
         let (dl, d, dr) = (m(dn, xx - 1), m(dn, xx), m(dn, xx + 1));
         let lanes = NMS_BLOCK.min(hi - xx);
@@ -884,6 +890,12 @@ pub(crate) fn for_each_set_lane(flags: &[u8; 32], lanes: usize, mut f: impl FnMu
             }
         }
     }
+}
+
+/// The four u64 words of a block OR-ed into one (nonzero iff any byte is).
+#[inline(always)]
+fn fold_or(b: &[u8; NMS_BLOCK]) -> [u8; 8] {
+    core::array::from_fn(|i| b[i] | b[i + 8] | b[i + 16] | b[i + 24])
 }
 
 /// Columns per block of the lane-wise suppression in [`nms_row`].
