@@ -54,14 +54,24 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
     // Horizontal pass of one source row into `out` (sums of u8 × taps, ≤ 255·256).
     let hpass = |y: usize, out: &mut [u16]| {
         let row = src.row(y);
-        // Border columns with reflection.
-        for x in (0..BLUR_RADIUS.min(w)).chain(w.saturating_sub(BLUR_RADIUS)..w) {
+        // Border columns with reflection (every column when the row is narrower than the
+        // kernel).
+        let interior = w >= 2 * BLUR_RADIUS + 1;
+        let (left, right) = if interior {
+            (BLUR_RADIUS, w - BLUR_RADIUS)
+        } else {
+            (w, w)
+        };
+        for x in (0..left).chain(right..w) {
             let mut s = 0u32;
             for (k, tap) in t.iter().enumerate() {
                 let xi = reflect(x as isize + k as isize - BLUR_RADIUS as isize, w);
                 s += u32::from(row[xi]) * tap;
             }
             out[x] = s as u16;
+        }
+        if !interior {
+            return;
         }
         // Interior: symmetric taps over shifted slices (vectorisable).
         let m = w - 2 * BLUR_RADIUS;
@@ -518,6 +528,45 @@ mod tests {
             assert_eq!(r0.pair(i), *p);
             let o = r90.pair(i);
             assert_eq!([o[0], o[1], o[2], o[3]], [-p[1], p[0], -p[3], p[2]]);
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// The blur equals the exact 2D sum on random sizes (rows narrower than the kernel
+        /// included) and textures, saturated regions included (the largest sums).
+        #[test]
+        fn blur_equals_direct_2d_sum(w in 4usize..70, h in 4usize..30, seed in 0u64..u64::MAX) {
+            let mut rng = crate::rng::Rng::new(seed);
+            let src: std::vec::Vec<u8> = (0..w * h)
+                .map(|_| match rng.below(4) {
+                    0 => 255,
+                    1 => 0,
+                    _ => (rng.next_u32() >> 24) as u8,
+                })
+                .collect();
+            check_blur(&src, w, h);
+            check_blur(&std::vec![255u8; w * h], w, h);
+        }
+    }
+
+    fn check_blur(src: &[u8], w: usize, h: usize) {
+        let img = ImageView::packed(src, w, h).unwrap();
+        let mut dst = std::vec![0u8; w * h];
+        let mut tmp = std::vec![0u16; w * 7];
+        assert!(blur_7x7(&img, &mut dst, &mut tmp));
+        for y in 0..h {
+            for x in 0..w {
+                let mut s = 0u32;
+                for (j, ty) in BLUR_TAPS.iter().enumerate() {
+                    for (i, tx) in BLUR_TAPS.iter().enumerate() {
+                        let sy = reflect(y as isize + j as isize - 3, h);
+                        let sx = reflect(x as isize + i as isize - 3, w);
+                        s += u32::from(src[sy * w + sx]) * tx * ty;
+                    }
+                }
+                assert_eq!(dst[y * w + x], ((s + (1 << 15)) >> 16) as u8, "({x},{y}) {w}x{h}");
+            }
         }
     }
 
