@@ -458,6 +458,57 @@ pub fn describe(
     y: usize,
     rot: &RotatedPattern,
 ) -> Descriptor {
+    const R: usize = PATTERN_RADIUS;
+    const S: usize = 2 * R + 1;
+    let inside = x >= R
+        && y >= R
+        && x + R < width
+        && (y + R + 1).checked_mul(width).is_some_and(|e| e <= blurred.len());
+    if !inside {
+        return describe_checked(blurred, width, x, y, rot);
+    }
+    // The (2R + 1)² window around the keypoint copied once, then every sample is an index
+    // into it that is in range by construction (|offset| < R): no per-sample bounds checks.
+    let mut win = [0u8; S * S];
+    for (r, dst) in win.chunks_exact_mut(S).enumerate() {
+        let start = (y - R + r) * width + x - R;
+        dst.copy_from_slice(&blurred[start..start + S]);
+    }
+    let mut idx = [0u16; 512];
+    for ((o, &dx), &dy) in idx.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
+        let k = (i32::from(dy) + R as i32) * S as i32 + (i32::from(dx) + R as i32);
+        *o = k.clamp(0, (S * S - 1) as i32) as u16;
+    }
+    let mut v = [0u8; 512];
+    for (o, &k) in v.iter_mut().zip(idx.iter()) {
+        *o = win[usize::from(k).min(S * S - 1)];
+    }
+    pack_bits(&v)
+}
+
+/// The comparison bits of the 256 sampled pairs `v[2i] < v[2i + 1]`.
+#[inline]
+fn pack_bits(v: &[u8; 512]) -> Descriptor {
+    let mut d = [0u8; 32];
+    for (byte, chunk) in d.iter_mut().zip(v.chunks_exact(16)) {
+        let mut b = 0u8;
+        for bit in 0..8 {
+            b |= u8::from(chunk[2 * bit] < chunk[2 * bit + 1]) << bit;
+        }
+        *byte = b;
+    }
+    d
+}
+
+/// [`describe`] sample by sample with a checked read each (out-of-range samples read as 0):
+/// keypoints closer than [`PATTERN_RADIUS`] to the border, and the reference in tests.
+fn describe_checked(
+    blurred: &[u8],
+    width: usize,
+    x: usize,
+    y: usize,
+    rot: &RotatedPattern,
+) -> Descriptor {
     let w = width as isize;
     let centre = (y * width + x) as isize;
     // Flat offsets first (vectorises), then the samples; a negative index wraps to a huge
@@ -473,15 +524,7 @@ pub fn describe(
         let i = centre + k as isize;
         *o = blurred.get(i as usize).copied().unwrap_or(0);
     }
-    let mut d = [0u8; 32];
-    for (byte, chunk) in d.iter_mut().zip(v.chunks_exact(16)) {
-        let mut b = 0u8;
-        for bit in 0..8 {
-            b |= u8::from(chunk[2 * bit] < chunk[2 * bit + 1]) << bit;
-        }
-        *byte = b;
-    }
-    d
+    pack_bits(&v)
 }
 
 #[cfg(test)]
@@ -533,6 +576,26 @@ mod tests {
 
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// The windowed fast path reads the same samples as the checked one, at every
+        /// position (border ones take the checked path) and angle.
+        #[test]
+        fn windowed_describe_equals_checked(
+            w in 1usize..90,
+            h in 1usize..60,
+            seed in 0u64..u64::MAX,
+            angle in -400f32..400f32,
+        ) {
+            let mut rng = crate::rng::Rng::new(seed);
+            let img: std::vec::Vec<u8> = (0..w * h).map(|_| (rng.next_u32() >> 24) as u8).collect();
+            let rot = RotatedPattern::new(angle);
+            for _ in 0..20 {
+                let (x, y) = (rng.below(w as u32 + 4) as usize, rng.below(h as u32 + 4) as usize);
+                proptest::prop_assert_eq!(
+                    describe(&img, w, x, y, &rot),
+                    describe_checked(&img, w, x, y, &rot)
+                );
+            }
+        }
         /// The blur equals the exact 2D sum on random sizes (rows narrower than the kernel
         /// included) and textures, saturated regions included (the largest sums).
         #[test]
