@@ -56,7 +56,7 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
         let row = src.row(y);
         // Border columns with reflection (every column when the row is narrower than the
         // kernel).
-        let interior = w >= 2 * BLUR_RADIUS + 1;
+        let interior = w > 2 * BLUR_RADIUS;
         let (left, right) = if interior {
             (BLUR_RADIUS, w - BLUR_RADIUS)
         } else {
