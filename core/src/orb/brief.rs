@@ -463,7 +463,9 @@ pub fn describe(
     let inside = x >= R
         && y >= R
         && x + R < width
-        && (y + R + 1).checked_mul(width).is_some_and(|e| e <= blurred.len());
+        && (y + R + 1)
+            .checked_mul(width)
+            .is_some_and(|e| e <= blurred.len());
     if !inside {
         return describe_checked(blurred, width, x, y, rot);
     }
@@ -628,7 +630,11 @@ mod tests {
                         s += u32::from(src[sy * w + sx]) * tx * ty;
                     }
                 }
-                assert_eq!(dst[y * w + x], ((s + (1 << 15)) >> 16) as u8, "({x},{y}) {w}x{h}");
+                assert_eq!(
+                    dst[y * w + x],
+                    ((s + (1 << 15)) >> 16) as u8,
+                    "({x},{y}) {w}x{h}"
+                );
             }
         }
     }
