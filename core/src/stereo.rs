@@ -18,7 +18,7 @@
 use crate::camera::StereoCamera;
 use crate::matcher::{hamming, TH_HIGH, TH_LOW};
 use crate::orb::Features;
-use crate::pyramid::Pyramid;
+use crate::pyramid::{Pyramid, MAX_LEVELS};
 
 /// Best Hamming distance must be below this (ORB-SLAM2: `(TH_HIGH + TH_LOW) / 2` = 75).
 pub const MAX_HAMMING: u32 = (TH_HIGH + TH_LOW) / 2;
@@ -194,30 +194,50 @@ pub fn match_into<const B: usize, const N: usize>(
     let scales = *left_pyr.scales();
     let rkp = right.keypoints();
     let rdesc = right.descriptors();
-    // Right keypoints sorted by (y, index).
+    // Right keypoints sorted by (level, y, index), each level a contiguous segment, so that a
+    // left keypoint scans only the levels it may match (its own ± 1) and, within each, only
+    // the keypoints whose row band can reach its row.
     let order = &mut scratch.order[..nr];
     for (i, o) in order.iter_mut().enumerate() {
         *o = i as u16;
     }
     order.sort_unstable_by(|&a, &b| {
-        rkp[usize::from(a)]
-            .y
-            .total_cmp(&rkp[usize::from(b)].y)
+        let (ka, kb) = (&rkp[usize::from(a)], &rkp[usize::from(b)]);
+        ka.level
+            .cmp(&kb.level)
+            .then(ka.y.total_cmp(&kb.y))
             .then(a.cmp(&b))
     });
+    let mut seg = [0usize; MAX_LEVELS + 1];
+    for (lv, s) in seg.iter_mut().enumerate() {
+        *s = order.partition_point(|&j| usize::from(rkp[usize::from(j)].level) < lv);
+    }
     // Row band of every right keypoint, in whole rows: [floor(y − r), ceil(y + r)].
     for (b, k) in scratch.band[..nr].iter_mut().zip(rkp) {
         let r = BAND_FACTOR * scales.scale(usize::from(k.level));
         *b = (crate::math::floor(k.y - r), crate::math::ceil(k.y + r));
     }
     let band = &scratch.band[..nr];
-    let band_max = BAND_FACTOR * scales.scale(levels - 1);
+    // The keypoints of level `lv` whose band may hold `row`: y within r + 2 of it (the band
+    // check itself is exact; the margin only has to cover the whole-row rounding).
+    let window = |lv: usize, row: f32| -> &[u16] {
+        let s = &order[seg[lv]..seg[lv + 1]];
+        let r = BAND_FACTOR * scales.scale(lv) + 2.0;
+        let a = s.partition_point(|&j| rkp[usize::from(j)].y < row - r);
+        let b = s.partition_point(|&j| rkp[usize::from(j)].y <= row + r);
+        &s[a..b.max(a)]
+    };
+    let in_band = |j: u16, row: f32| {
+        let (lo_row, hi_row) = band[usize::from(j)];
+        lo_row <= row && row <= hi_row
+    };
     let min_d = 0.0f32;
     let max_d = camera.fx();
     let bf = camera.bf();
     let mut nd = 0usize;
     let w = SAD_HALF_WINDOW as isize;
     let lr = SAD_SEARCH_RADIUS as isize;
+    let top = levels.min(MAX_LEVELS);
     for (il, (kl, dl)) in left
         .keypoints()
         .iter()
@@ -226,35 +246,32 @@ pub fn match_into<const B: usize, const N: usize>(
         .take(nl)
     {
         let row = crate::math::floor(kl.y);
-        // Candidates have y within the widest band (+1 row for the whole-row rounding).
-        let lo = row - band_max - 1.0;
-        let hi = row + band_max + 1.0;
-        let start = order.partition_point(|&j| rkp[usize::from(j)].y < lo);
-        let (u_l, level_l) = (kl.x, i32::from(kl.level));
+        let (u_l, level_l) = (kl.x, usize::from(kl.level));
         let (min_u, max_u) = (u_l - max_d, u_l - min_d);
         let mut best = (u32::MAX, usize::MAX);
         let mut any = false;
-        for &j in order[start..].iter() {
-            let kr = &rkp[usize::from(j)];
-            if kr.y > hi {
-                break;
+        let near = level_l.saturating_sub(1)..(level_l + 2).min(top);
+        for lv in near.clone() {
+            for &j in window(lv, row) {
+                if !in_band(j, row) {
+                    continue;
+                }
+                any = true;
+                let kr = &rkp[usize::from(j)];
+                if kr.x < min_u || kr.x > max_u {
+                    continue;
+                }
+                let d = hamming(dl, &rdesc[usize::from(j)]);
+                if d < best.0 || (d == best.0 && usize::from(j) < best.1) {
+                    best = (d, usize::from(j));
+                }
             }
-            let (lo_row, hi_row) = band[usize::from(j)];
-            if !(lo_row <= row && row <= hi_row) {
-                continue;
-            }
-            any = true;
-            let lv = i32::from(kr.level);
-            if lv < level_l - 1 || lv > level_l + 1 {
-                continue;
-            }
-            if kr.x < min_u || kr.x > max_u {
-                continue;
-            }
-            let d = hamming(dl, &rdesc[usize::from(j)]);
-            if d < best.0 || (d == best.0 && usize::from(j) < best.1) {
-                best = (d, usize::from(j));
-            }
+        }
+        // "Has candidates" counts a band on any level, matchable or not.
+        if !any {
+            any = (0..top)
+                .filter(|lv| !near.contains(lv))
+                .any(|lv| window(lv, row).iter().any(|&j| in_band(j, row)));
         }
         if any {
             stats.with_candidates += 1;
@@ -279,22 +296,17 @@ pub fn match_into<const B: usize, const N: usize>(
         if su_r0 - lr - w < 0 || su_r0 + lr + w >= lw {
             continue;
         }
-        let cl = i32::from(li.get(su_l as usize, sv_l as usize));
+        let sads = sad_scan(
+            &li,
+            &ri,
+            su_l as usize,
+            sv_l as usize,
+            (su_r0 - lr) as usize,
+        );
         let mut dists = [0u32; 2 * SAD_SEARCH_RADIUS + 1];
         let (mut best_sad, mut best_inc) = (u32::MAX, 0isize);
         for (k, inc) in (-lr..=lr).enumerate() {
-            let cu = su_r0 + inc;
-            let cr = i32::from(ri.get(cu as usize, sv_l as usize));
-            let mut sad = 0u32;
-            for dy in -w..=w {
-                let lrow = li.row((sv_l + dy) as usize);
-                let rrow = ri.row((sv_l + dy) as usize);
-                let lseg = &lrow[(su_l - w) as usize..=(su_l + w) as usize];
-                let rseg = &rrow[(cu - w) as usize..=(cu + w) as usize];
-                for (&a, &b) in lseg.iter().zip(rseg) {
-                    sad += ((i32::from(a) - cl) - (i32::from(b) - cr)).unsigned_abs();
-                }
-            }
+            let sad = u32::from(sads[k]);
             dists[k] = sad;
             if sad < best_sad {
                 best_sad = sad;
@@ -343,6 +355,56 @@ pub fn match_into<const B: usize, const N: usize>(
     }
     stats.matched = stats.refined - stats.median_rejected;
     Ok(stats)
+}
+
+/// Lanes of [`sad_scan`]: the `2·SAD_SEARCH_RADIUS + 1` shifts, padded to a vector width.
+const SAD_LANES: usize = 16;
+const _: () = assert!(2 * SAD_SEARCH_RADIUS < SAD_LANES);
+
+/// The SAD of the centre-normalised `(2·SAD_HALF_WINDOW + 1)²` windows at (`u_l`, `v`) of `left`
+/// and at (`u_r0 + k`, `v`) of `right`, for every shift `k ≤ 2·SAD_SEARCH_RADIUS` (lane `k`):
+/// `Σ |(l − l_c) − (r − r_c)|` over the window, `l_c`, `r_c` the window centres (ORB-SLAM2's
+/// normalisation). Lane-wise over the shifts, so it vectorises; each term is ≤ 510 and a window
+/// has 121 of them, so `u16` holds the sums exactly. The caller keeps every window inside.
+fn sad_scan(
+    left: &crate::image::ImageView<'_>,
+    right: &crate::image::ImageView<'_>,
+    u_l: usize,
+    v: usize,
+    u_r0: usize,
+) -> [u16; SAD_LANES] {
+    let w = SAD_HALF_WINDOW;
+    let nk = 2 * SAD_SEARCH_RADIUS + 1;
+    let span = nk - 1 + 2 * w + 1;
+    let cl = i16::from(left.get(u_l, v));
+    let mut cr = [0i16; SAD_LANES];
+    for (k, c) in cr.iter_mut().enumerate().take(nk) {
+        *c = i16::from(right.get(u_r0 + k, v));
+    }
+    let mut sad = [0u16; SAD_LANES];
+    for y in v - w..=v + w {
+        let mut lseg = [0u8; 2 * SAD_HALF_WINDOW + 1];
+        if let Some(src) = left.row(y).get(u_l - w..=u_l + w) {
+            lseg.copy_from_slice(src);
+        }
+        // The right row under every shifted window, zero-padded so that all lanes can read.
+        let mut rbuf = [0u8; 2 * SAD_LANES];
+        if let Some(src) = right.row(y).get(u_r0 - w..u_r0 - w + span) {
+            rbuf[..span].copy_from_slice(src);
+        }
+        for (i, &a) in lseg.iter().enumerate() {
+            let la = i16::from(a) - cl;
+            let r = rbuf
+                .get(i..)
+                .and_then(|s| s.first_chunk::<SAD_LANES>())
+                .unwrap_or(&[0; SAD_LANES]);
+            for k in 0..SAD_LANES {
+                let d = la + cr[k] - i16::from(r[k]);
+                sad[k] = sad[k].wrapping_add(d.unsigned_abs());
+            }
+        }
+    }
+    sad
 }
 
 #[cfg(test)]

@@ -86,3 +86,38 @@ fn empty_and_mismatched_inputs_are_safe() {
         StereoError::PyramidMismatch
     );
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+    /// The lane-wise SAD scan equals the per-window definition on random images, saturated
+    /// pixels included, at every shift.
+    #[test]
+    fn sad_scan_equals_the_definition(seed in 0u64..u64::MAX, u_l in 5usize..35, v in 5usize..15, u_r0 in 5usize..25) {
+        let (w, h) = (40usize, 20usize);
+        let mut rng = crate::rng::Rng::new(seed);
+        let mut px = |_| match rng.below(5) {
+            0 => 255u8,
+            1 => 0,
+            _ => (rng.next_u32() >> 24) as u8,
+        };
+        let l: Vec<u8> = (0..w * h).map(&mut px).collect();
+        let r: Vec<u8> = (0..w * h).map(&mut px).collect();
+        let (li, ri) = (ImageView::packed(&l, w, h).unwrap(), ImageView::packed(&r, w, h).unwrap());
+        let sads = sad_scan(&li, &ri, u_l, v, u_r0);
+        let hw = SAD_HALF_WINDOW as isize;
+        for (k, &got) in sads.iter().enumerate().take(2 * SAD_SEARCH_RADIUS + 1) {
+            let cu = u_r0 + k;
+            let (cl, cr) = (i32::from(li.get(u_l, v)), i32::from(ri.get(cu, v)));
+            let mut sad = 0u32;
+            for dy in -hw..=hw {
+                for dx in -hw..=hw {
+                    let y = (v as isize + dy) as usize;
+                    let a = i32::from(li.get((u_l as isize + dx) as usize, y));
+                    let b = i32::from(ri.get((cu as isize + dx) as usize, y));
+                    sad += ((a - cl) - (b - cr)).unsigned_abs();
+                }
+            }
+            proptest::prop_assert_eq!(u32::from(got), sad, "shift {}", k);
+        }
+    }
+}
