@@ -647,24 +647,10 @@ mod tests {
         for v in src.iter_mut() {
             *v = (rng.next_u32() >> 24) as u8;
         }
-        let img = ImageView::packed(&src, w, h).unwrap();
+        check_blur(&src, w, h);
+        let flat = [77u8; 23 * 17];
         let mut dst = [0u8; 23 * 17];
         let mut tmp = [0u16; 23 * 7];
-        assert!(blur_7x7(&img, &mut dst, &mut tmp));
-        for y in 0..h {
-            for x in 0..w {
-                let mut s = 0u32;
-                for (j, ty) in BLUR_TAPS.iter().enumerate() {
-                    for (i, tx) in BLUR_TAPS.iter().enumerate() {
-                        let sy = reflect(y as isize + j as isize - 3, h);
-                        let sx = reflect(x as isize + i as isize - 3, w);
-                        s += u32::from(src[sy * w + sx]) * tx * ty;
-                    }
-                }
-                assert_eq!(dst[y * w + x], ((s + (1 << 15)) >> 16) as u8, "({x},{y})");
-            }
-        }
-        let flat = [77u8; 23 * 17];
         assert!(blur_7x7(
             &ImageView::packed(&flat, w, h).unwrap(),
             &mut dst,
