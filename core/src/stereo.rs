@@ -357,9 +357,16 @@ pub fn match_into<const B: usize, const N: usize>(
     Ok(stats)
 }
 
-/// Lanes of [`sad_scan`]: the `2·SAD_SEARCH_RADIUS + 1` shifts, padded to a vector width.
-const SAD_LANES: usize = 16;
+/// Lanes of [`sad_scan`]: the `2·SAD_SEARCH_RADIUS + 1` shifts, padded to a vector width where
+/// there are vector units (x86-64, AArch64); exactly the shifts elsewhere (Cortex-M: scalar, so
+/// padding lanes would be wasted work).
+const SAD_LANES: usize = if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) {
+    16
+} else {
+    2 * SAD_SEARCH_RADIUS + 1
+};
 const _: () = assert!(2 * SAD_SEARCH_RADIUS < SAD_LANES);
+const _: () = assert!(2 * SAD_HALF_WINDOW + SAD_LANES <= 2 * SAD_LANES);
 
 /// The SAD of the centre-normalised `(2·SAD_HALF_WINDOW + 1)²` windows at (`u_l`, `v`) of `left`
 /// and at (`u_r0 + k`, `v`) of `right`, for every shift `k ≤ 2·SAD_SEARCH_RADIUS` (lane `k`):

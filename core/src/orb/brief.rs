@@ -476,14 +476,10 @@ pub fn describe(
         let start = (y - R + r) * width + x - R;
         dst.copy_from_slice(&blurred[start..start + S]);
     }
-    let mut idx = [0u16; 512];
-    for ((o, &dx), &dy) in idx.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
-        let k = (i32::from(dy) + R as i32) * S as i32 + (i32::from(dx) + R as i32);
-        *o = k.clamp(0, (S * S - 1) as i32) as u16;
-    }
     let mut v = [0u8; 512];
-    for (o, &k) in v.iter_mut().zip(idx.iter()) {
-        *o = win[usize::from(k).min(S * S - 1)];
+    for ((o, &dx), &dy) in v.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
+        let k = (i32::from(dy) + R as i32) * S as i32 + (i32::from(dx) + R as i32);
+        *o = win[k.clamp(0, (S * S - 1) as i32) as usize];
     }
     pack_bits(&v)
 }
