@@ -46,6 +46,11 @@ use crate::pyramid::{Pyramid, MAX_LEVELS};
 /// A 256-bit binary descriptor (bit `i` of the pattern in bit `i % 8` of byte `i / 8`).
 pub type Descriptor = [u8; 32];
 
+/// Whether the target has vector units that the lane-wise kernels are written for (x86-64,
+/// AArch64). Elsewhere (Cortex-M) the per-pixel reference kernels run: the same results, without
+/// the lanes' wasted scalar work.
+pub(crate) const VECTOR_UNITS: bool = cfg!(any(target_arch = "x86_64", target_arch = "aarch64"));
+
 /// Keypoints stay this far inside their level, px (ORB-SLAM2's `EDGE_THRESHOLD`).
 pub const EDGE_THRESHOLD: usize = 19;
 /// FAST threshold tried first (ORB-SLAM2's `iniThFAST`).
@@ -812,11 +817,12 @@ fn nms_row(
     if lo == 0 || hi + 1 > mid.len().min(up.len()).min(dn.len()) {
         return;
     }
-    // Lane-wise suppression over blocks of NMS_BLOCK columns (vectorises; a zero score never
-    // exceeds its neighbours). A block may read past `hi` (band rows span the level; only lanes
-    // before `hi` count); where the rows end first, the same test runs column by column.
+    // Lane-wise suppression over blocks of NMS_BLOCK columns where there are vector units
+    // (vectorises; a zero score never exceeds its neighbours). A block may read past `hi` (band
+    // rows span the level; only lanes before `hi` count); where the rows end first, and on
+    // targets without vector units, the same test runs column by column.
     let mut xx = lo;
-    while xx < hi && xx + NMS_BLOCK < mid.len().min(up.len()).min(dn.len()) {
+    while VECTOR_UNITS && xx < hi && xx + NMS_BLOCK < mid.len().min(up.len()).min(dn.len()) {
         let m = |s: &[u8], o: usize| -> [u8; NMS_BLOCK] {
             s.get(o..)
                 .and_then(|s| s.first_chunk::<NMS_BLOCK>())

@@ -5,6 +5,7 @@
 //! symmetric under transposition. Moments are exact integer sums; the angle is in degrees,
 //! in `[0, 360)`, through `math::atan2` (libm), so bit-identical on every target.
 
+use super::VECTOR_UNITS;
 use crate::image::ImageView;
 
 /// Radius of the orientation disc, px (ORB's `HALF_PATCH_SIZE`: patch 31).
@@ -80,10 +81,15 @@ const DISC: ([[i32; SPAN]; HALF_PATCH + 1], [[i32; SPAN]; HALF_PATCH + 1]) = dis
 ///
 /// The moments are summed lane-wise over 32-column spans with weights that are zero outside
 /// the disc (vectorises); integer sums, so the result is that of [`ic_angle_deg_scalar`] (the
-/// reference, also used where the span would leave the image).
+/// reference, also used where the span would leave the image, and on targets without vector
+/// units).
 ///
 /// Precondition (the caller's): (`x`, `y`) is at least [`HALF_PATCH`] px inside `img`.
 pub fn ic_angle_deg(img: &ImageView<'_>, x: usize, y: usize) -> f32 {
+    // Without vector units (Cortex-M) the zero-weighted lanes would be wasted scalar work.
+    if !VECTOR_UNITS {
+        return ic_angle_deg_scalar(img, x, y);
+    }
     let x0 = x.wrapping_sub(HALF_PATCH);
     let span = |row: &[u8]| row.get(x0..).and_then(|r| r.first_chunk::<SPAN>()).copied();
     let (uw, vw) = (&DISC.0, &DISC.1);
