@@ -466,11 +466,12 @@ pub fn describe(
         && (y + R + 1)
             .checked_mul(width)
             .is_some_and(|e| e <= blurred.len());
-    if !inside {
+    if !inside || !super::VECTOR_UNITS {
         return describe_checked(blurred, width, x, y, rot);
     }
     // The (2R + 1)² window around the keypoint copied once, then every sample is an index
     // into it that is in range by construction (|offset| < R): no per-sample bounds checks.
+    // On targets without vector units (Cortex-M) the copy costs more than the checks saved.
     let mut win = [0u8; S * S];
     for (r, dst) in win.chunks_exact_mut(S).enumerate() {
         let start = (y - R + r) * width + x - R;
