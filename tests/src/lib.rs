@@ -204,6 +204,33 @@ pub fn report_value<'a>(report: &'a str, key: &str) -> Option<&'a str> {
     })
 }
 
+/// The memory figures a firmware run prints, checked against the Qvga board budget: static RAM
+/// plus the stack reserve within 1 MiB, the reserve the preset's, the painted peak stack inside
+/// it. Returns the static RAM in bytes; panics (the test fails) naming the figure otherwise.
+pub fn check_firmware_memory(stdout: &str) -> usize {
+    const ONE_MIB: usize = 1024 * 1024;
+    let num = |k: &str| -> usize {
+        report_value(stdout, k)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("firmware printed no {k}:\n{stdout}"))
+    };
+    let (ram, reserve, peak) = (
+        num("mem.static_ram_bytes"),
+        num("mem.stack_reserve_bytes"),
+        num("mem.peak_stack_bytes"),
+    );
+    assert_eq!(reserve, ivslam_core::preset::qvga::STACK_RESERVE_BYTES);
+    assert!(
+        ram + reserve <= ONE_MIB,
+        "static RAM {ram} + stack reserve {reserve} exceeds 1 MiB"
+    );
+    assert!(
+        peak > 0 && peak < reserve,
+        "peak stack {peak} not within the {reserve}-byte reserve"
+    );
+    ram
+}
+
 /// Sizes of the ELF sections that matter for a board: `.text`, `.rodata`, `.data`, `.bss`,
 /// `.uninit`, one `name = bytes` line each.
 pub fn section_sizes(elf: &Path) -> String {

@@ -6,8 +6,6 @@
 
 use ivslam_tests::*;
 
-const ONE_MIB: usize = 1024 * 1024;
-
 #[test]
 fn x86_digests_match_golden() {
     let report = native_report(&reference_image());
@@ -32,25 +30,7 @@ fn cortex_m7_matches_x86_and_fits_budget() {
         "Cortex-M7 and x86-64 disagree"
     );
 
-    let num = |k: &str| -> usize {
-        report_value(&stdout, k)
-            .and_then(|v| v.parse().ok())
-            .unwrap_or_else(|| panic!("firmware printed no {k}:\n{stdout}"))
-    };
-    let (ram, reserve, peak) = (
-        num("mem.static_ram_bytes"),
-        num("mem.stack_reserve_bytes"),
-        num("mem.peak_stack_bytes"),
-    );
-    assert!(
-        ram + reserve <= ONE_MIB,
-        "static RAM {ram} + stack {reserve} exceeds 1 MiB"
-    );
-    assert!(
-        peak > 0 && peak < reserve,
-        "peak stack {peak} not within the {reserve}-byte reserve"
-    );
-    assert_eq!(reserve, ivslam_core::preset::qvga::STACK_RESERVE_BYTES);
+    check_firmware_memory(&stdout);
 
     check_golden("firmware_stdout.txt", &stdout);
     check_golden("firmware_sections.txt", &section_sizes(&elf));

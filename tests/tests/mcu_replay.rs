@@ -15,10 +15,11 @@ use ivslam_core::preset::qvga;
 use ivslam_core::tracking::replay::{self, ContainerError, ReplayError};
 use ivslam_host::dataset;
 use ivslam_host::replay::{pack, Options};
-use ivslam_tests::{build_firmware_bin, report_value, require_tool, run_firmware};
+use ivslam_tests::{
+    build_firmware_bin, check_firmware_memory, report_value, require_tool, run_firmware,
+};
 use std::path::{Path, PathBuf};
 
-const ONE_MIB: usize = 1024 * 1024;
 /// The sequence: clean street, test split, first frames at QVGA. QEMU runs the tracker at a
 /// few frames per second, so the sequence stays short.
 const SPEC: &str = "synth:clean/test/0/qvga@24";
@@ -129,25 +130,7 @@ fn cortex_m7_replay_matches_x86_and_fits_1_mib() {
         "Cortex-M7 and x86-64 disagree"
     );
 
-    let num = |k: &str| -> usize {
-        report_value(&stdout, k)
-            .and_then(|v| v.parse().ok())
-            .unwrap_or_else(|| panic!("firmware printed no {k}:\n{stdout}"))
-    };
-    let (ram, reserve, peak) = (
-        num("mem.static_ram_bytes"),
-        num("mem.stack_reserve_bytes"),
-        num("mem.peak_stack_bytes"),
-    );
-    assert_eq!(reserve, qvga::STACK_RESERVE_BYTES);
-    assert!(
-        ram + reserve <= ONE_MIB,
-        "static RAM {ram} + stack reserve {reserve} exceeds 1 MiB"
-    );
-    assert!(
-        peak > 0 && peak < reserve,
-        "peak stack {peak} not within the {reserve}-byte reserve"
-    );
+    let ram = check_firmware_memory(&stdout);
     // The statics are the tracker and its workspace, no image or sequence buffer: at most
     // their x86-64 size (which is at least the Cortex-M7's: 8-byte usize) plus 1 KiB.
     let state =
