@@ -11,11 +11,21 @@
 //! is multiplied by `q` of the cost sampled at the corner before ranking. Without a costmap every
 //! cell weighs 1 (plain grid extraction).
 //!
+//! **Cell budgets** ([`Config::cell_budget`], [`Config::share_scale`]): by default every cell
+//! weighs 1 as above (ORB-SLAM2). [`CellBudget::Corners`], [`CellBudget::SqrtCorners`] and
+//! [`CellBudget::Mass`] weigh a cell by the corners it finds at the first threshold (their
+//! count, its square root, or the sum of their FAST scores; an extra counting pass over the
+//! level), multiplied by the costmap weight when guided: `max(1, ceil(s · N_level · w·a / Σ w·a))`
+//! with `s` = `share_scale` (1 by default; more lets textured cells select more than their equal
+//! share, and the level then keeps its strongest selected). Cells retried at the low threshold
+//! found nothing at the first and get the equal share `max(1, ceil(s · N_level · w / Σ w))`.
+//!
 //! **Response**: the FAST score (an integer) plus the circle contrast `Σ|p − c|`/4096 (< 1), so
 //! equal scores are ordered by contrast rather than by position.
 //!
 //! **Selection within a level**: each cell's corners are ranked by (response ↓, y, x); the first
-//! `n_cell` are *selected*, the next [`RESERVE_PER_SELECTED`]`·n_cell` are kept in reserve. The
+//! `n_cell` are *selected*, the next [`Config::reserve_per_selected`]`·n_cell` (default
+//! [`RESERVE_PER_SELECTED`]) are kept in reserve. The
 //! level keeps its budget's worth by (selected first, response ↓, y, x): the weakest selected
 //! corners go when the cells' minimum of one overshoots the budget, reserve corners fill in
 //! when cells run dry. A level that still falls short passes the remainder to the next level.
@@ -187,6 +197,32 @@ pub struct Config {
     pub fast_min_threshold: u8,
     /// Nominal cell side, px ([`CELL_PX`], within [`MIN_CELL_PX`]..=[`MAX_CELL_PX`]).
     pub cell_px: usize,
+    /// How a level's budget is shared among its cells ([`CellBudget::Equal`]).
+    pub cell_budget: CellBudget,
+    /// Reserve corners a cell keeps per selected one ([`RESERVE_PER_SELECTED`], at most
+    /// [`MAX_RESERVE_PER_SELECTED`]; the candidate buffer must be sized for it).
+    pub reserve_per_selected: usize,
+    /// Multiplier of every cell's share before rounding up (1: shares sum to the budget; more
+    /// lets strong cells select more, the level then keeping its strongest selected).
+    pub share_scale: u8,
+}
+
+/// Most reserve corners per selected one a [`Config`] may ask for.
+pub const MAX_RESERVE_PER_SELECTED: usize = 15;
+
+/// How a level's budget is shared among its cells (each gets at least 1; costmap weights
+/// multiply the cell's share).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CellBudget {
+    /// Equal shares: `max(1, ceil(N_level · w / Σ w))` (ORB-SLAM2 / IV-SLAM).
+    Equal,
+    /// Shares proportional to the corners the cell found at the first threshold (an extra
+    /// counting pass over the level): `max(1, ceil(N_level · w·k / Σ w·k))`.
+    Corners,
+    /// Shares proportional to √(corners found) at the first threshold.
+    SqrtCorners,
+    /// Shares proportional to the sum of the cell's first-threshold FAST scores.
+    Mass,
 }
 
 impl Config {
@@ -197,6 +233,9 @@ impl Config {
             fast_threshold: FAST_THRESHOLD,
             fast_min_threshold: FAST_MIN_THRESHOLD,
             cell_px: CELL_PX,
+            cell_budget: CellBudget::Equal,
+            reserve_per_selected: RESERVE_PER_SELECTED,
+            share_scale: 1,
         }
     }
 
@@ -215,6 +254,14 @@ impl Config {
         }
         if !(MIN_CELL_PX..=MAX_CELL_PX).contains(&self.cell_px) {
             return Err(OrbError::BadConfig("cell_px must be in 8..=32"));
+        }
+        if self.reserve_per_selected > MAX_RESERVE_PER_SELECTED {
+            return Err(OrbError::BadConfig(
+                "reserve_per_selected must be at most 15",
+            ));
+        }
+        if self.share_scale == 0 {
+            return Err(OrbError::BadConfig("share_scale must be at least 1"));
         }
         Ok(())
     }
@@ -566,15 +613,57 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
             }
         }
     };
-    let mut wsum = 0f32;
+    // A cell's amount under `cfg.cell_budget` from its first-threshold corners in
+    // `scratch.cell[..found]` (before costmap weighting).
+    let amount = |cell: &[Candidate], found: usize| -> f32 {
+        match cfg.cell_budget {
+            CellBudget::Equal => 1.0,
+            CellBudget::Corners => found as f32,
+            CellBudget::SqrtCorners => crate::math::sqrt(found as f32),
+            CellBudget::Mass => cell[..found]
+                .iter()
+                .map(|c| crate::math::floor(c.response))
+                .sum(),
+        }
+    };
+    let mut wsum_equal = 0f32;
     for j in 0..grid.rows {
         for i in 0..grid.cols {
-            wsum += weight(i, j);
+            wsum_equal += weight(i, j);
         }
     }
-    let n_cell_of = |i: usize, j: usize| -> usize {
-        if wsum > 0.0 {
-            let share = budget as f32 * weight(i, j) / wsum;
+    let mut wsum = 0f32;
+    if cfg.cell_budget == CellBudget::Equal {
+        wsum = wsum_equal;
+    } else {
+        // Counting pass: the first-threshold corners of every cell.
+        for j in 0..grid.rows {
+            let (_, by0, _, by1) = grid.cell(0, j);
+            let band = by1 > by0 && fill_band(img, grid, by0, by1, cfg.fast_threshold, scratch);
+            for i in 0..grid.cols {
+                let (x0, y0, x1, y1) = grid.cell(i, j);
+                if x1 <= x0 || y1 <= y0 {
+                    continue;
+                }
+                let found = if band {
+                    detect_cell_in_band(img, (x0, y0, x1, y1), by0 - 1, scratch)
+                } else {
+                    detect_cell(img, (x0, y0, x1, y1), cfg.fast_threshold, scratch)
+                };
+                wsum += weight(i, j) * amount(&scratch.cell, found);
+            }
+        }
+    }
+    // A cell's budget; cells retried at the low threshold (nothing found at the first, so no
+    // amount) get the equal share.
+    let n_cell_of = |i: usize, j: usize, a: f32, retried: bool| -> usize {
+        let (a, sum) = if retried {
+            (1.0, wsum_equal)
+        } else {
+            (a, wsum)
+        };
+        if sum > 0.0 {
+            let share = budget as f32 * f32::from(cfg.share_scale) * weight(i, j) * a / sum;
             (crate::math::ceil(share) as usize).max(1)
         } else {
             1
@@ -603,7 +692,9 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
             } else {
                 detect_cell(img, (x0, y0, x1, y1), cfg.fast_threshold, scratch)
             };
-            if found == 0 && cfg.fast_min_threshold > 0 {
+            let a = amount(&scratch.cell, found);
+            let retried = found == 0 && cfg.fast_min_threshold > 0;
+            if retried {
                 if defer {
                     let k = j * grid.cols + i;
                     scratch.deferred[k / 64] |= 1 << (k % 64);
@@ -612,10 +703,11 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
                 ls.fallback_cells += 1;
                 found = detect_cell(img, (x0, y0, x1, y1), cfg.fast_min_threshold, scratch);
             }
-            let n_cell = n_cell_of(i, j);
+            let n_cell = n_cell_of(i, j, a, retried);
             selected += pool_cell(
                 found,
                 n_cell,
+                cfg.reserve_per_selected,
                 scale,
                 costmap,
                 scratch,
@@ -635,10 +727,11 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
                 ls.fallback_cells += 1;
                 let rect = grid.cell(i, j);
                 let found = detect_cell(img, rect, cfg.fast_min_threshold, scratch);
-                let n_cell = n_cell_of(i, j);
+                let n_cell = n_cell_of(i, j, 1.0, true);
                 pool_cell(
                     found,
                     n_cell,
+                    cfg.reserve_per_selected,
                     scale,
                     costmap,
                     scratch,
@@ -669,6 +762,7 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
 fn pool_cell<const P: usize, const W: usize, const C: usize>(
     found: usize,
     n_cell: usize,
+    reserve: usize,
     scale: f32,
     costmap: Option<&CostmapView<'_>>,
     scratch: &mut OrbScratch<P, W, C>,
@@ -688,7 +782,7 @@ fn pool_cell<const P: usize, const W: usize, const C: usize>(
     }
     let cell = &mut scratch.cell[..found];
     cell.sort_unstable_by(by_strength);
-    let keep = found.min(n_cell.saturating_mul(1 + RESERVE_PER_SELECTED));
+    let keep = found.min(n_cell.saturating_mul(1 + reserve));
     for (k, c) in cell[..keep].iter().enumerate() {
         if *pooled < C {
             scratch.pool[*pooled] = Candidate {

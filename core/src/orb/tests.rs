@@ -276,3 +276,60 @@ fn skipping_needless_retries_changes_nothing() {
     assert_eq!(plain.keypoints(), guided.keypoints());
     assert_eq!(plain.descriptors(), guided.descriptors());
 }
+
+#[test]
+fn weighted_cell_budgets_fill_the_budget_deterministically() {
+    let px = pattern(W, H, 2020);
+    let img = ImageView::packed(&px, W, H).unwrap();
+    let mut pyr = Box::new(Pyr::new());
+    pyr.build(&img, 8, 1.2).unwrap();
+    let mut scratch = Box::new(Scratch::new());
+    let cm_cells: Vec<u8> = (0..20 * 15)
+        .map(|i| if i % 20 < 10 { 0 } else { 200 })
+        .collect();
+    let cm = CostmapView::new(&cm_cells, 20, 15, 16).unwrap();
+    let mut digests = Vec::new();
+    for mode in [
+        CellBudget::Equal,
+        CellBudget::Corners,
+        CellBudget::SqrtCorners,
+        CellBudget::Mass,
+    ] {
+        for share_scale in [1u8, 4] {
+            for guide in [None, Some(&cm)] {
+                let mut cfg = Config::new(500);
+                cfg.cell_budget = mode;
+                cfg.share_scale = share_scale;
+                let mut d = [0u64; 2];
+                for slot in d.iter_mut() {
+                    let mut f = Box::new(Features::<1000>::new());
+                    let s = extract_into(&pyr, guide, &cfg, &mut scratch, &mut f).unwrap();
+                    assert!(
+                        f.len() >= 450,
+                        "{mode:?} ×{share_scale}: {} features {:?}",
+                        f.len(),
+                        s.levels
+                    );
+                    assert_eq!(s.candidates_dropped, 0);
+                    assert_eq!(s.guided, guide.is_some());
+                    let mut dg = crate::digest::Digest::new();
+                    f.digest_into(&mut dg);
+                    *slot = dg.value();
+                }
+                assert_eq!(d[0], d[1], "{mode:?} ×{share_scale} not deterministic");
+                digests.push(d[0]);
+            }
+        }
+    }
+    // The default is Equal ×1, unguided: the same features as `Config::new`.
+    let (_, f) = extract(&px, W, H, 500, None);
+    let mut dg = crate::digest::Digest::new();
+    f.digest_into(&mut dg);
+    assert_eq!(digests[0], dg.value());
+    let mut bad = Config::new(10);
+    bad.share_scale = 0;
+    assert!(bad.validate().is_err());
+    bad = Config::new(10);
+    bad.reserve_per_selected = MAX_RESERVE_PER_SELECTED + 1;
+    assert!(bad.validate().is_err());
+}

@@ -1,7 +1,7 @@
 //! `ivslam orb`: ORB features of one image (the core's extractor), timed.
 
 use anyhow::{Context, Result};
-use ivslam_core::orb::Config;
+use ivslam_core::orb::{CellBudget, Config};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -26,6 +26,16 @@ pub struct Args {
     /// Nominal grid cell side, px (8..=32).
     #[arg(long, default_value_t = ivslam_core::orb::CELL_PX)]
     pub cell_px: usize,
+    /// How a level's budget is shared among its cells: equal, corners (∝ corners found),
+    /// sqrt-corners (∝ √corners) or mass (∝ sum of FAST scores); each cell gets at least 1.
+    #[arg(long, value_enum, default_value_t = CellBudgetArg::Equal)]
+    pub cell_budget: CellBudgetArg,
+    /// Reserve corners a cell keeps per selected one (refill levels whose cells ran dry).
+    #[arg(long, default_value_t = ivslam_core::orb::RESERVE_PER_SELECTED)]
+    pub reserve: usize,
+    /// Multiplier of every cell's share before rounding up (1: shares sum to the budget).
+    #[arg(long, default_value_t = 1)]
+    pub share_scale: u8,
     /// Run the extraction (pyramid + features) this many times and print the median time.
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
@@ -41,6 +51,19 @@ pub struct Args {
     pub draw: Option<PathBuf>,
 }
 
+/// `--cell-budget` values (see [`CellBudget`]).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CellBudgetArg {
+    /// Equal shares (ORB-SLAM2 / IV-SLAM).
+    Equal,
+    /// Proportional to the corners a cell found.
+    Corners,
+    /// Proportional to √(corners found).
+    SqrtCorners,
+    /// Proportional to the sum of the cell's FAST scores.
+    Mass,
+}
+
 /// Runs `ivslam orb`.
 pub fn run(a: &Args) -> Result<()> {
     let img = frontend::load_gray(&a.image)?;
@@ -52,6 +75,14 @@ pub fn run(a: &Args) -> Result<()> {
         fast_threshold: a.fast_threshold,
         fast_min_threshold: a.fast_min_threshold,
         cell_px: a.cell_px,
+        cell_budget: match a.cell_budget {
+            CellBudgetArg::Equal => CellBudget::Equal,
+            CellBudgetArg::Corners => CellBudget::Corners,
+            CellBudgetArg::SqrtCorners => CellBudget::SqrtCorners,
+            CellBudgetArg::Mass => CellBudget::Mass,
+        },
+        reserve_per_selected: a.reserve,
+        share_scale: a.share_scale,
     };
     let cm = match &a.costmap {
         Some(p) => Some(Costmap::load(p, img.width, img.height)?),
