@@ -642,22 +642,15 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
         wsum = wsum_equal;
     } else {
         // Counting pass: the first-threshold corners of every cell.
-        for j in 0..grid.rows {
-            let (_, by0, _, by1) = grid.cell(0, j);
-            let band = by1 > by0 && fill_band(img, grid, by0, by1, cfg.fast_threshold, scratch);
-            for i in 0..grid.cols {
-                let (x0, y0, x1, y1) = grid.cell(i, j);
-                if x1 <= x0 || y1 <= y0 {
-                    continue;
-                }
-                let found = if band {
-                    detect_cell_in_band(img, (x0, y0, x1, y1), by0 - 1, scratch)
-                } else {
-                    detect_cell(img, (x0, y0, x1, y1), cfg.fast_threshold, scratch)
-                };
-                wsum += weight(i, j) * amount(&scratch.cell, found);
-            }
-        }
+        first_threshold_cells(
+            img,
+            grid,
+            cfg.fast_threshold,
+            scratch,
+            |i, j, _, found, s| {
+                wsum += weight(i, j) * amount(&s.cell, found);
+            },
+        );
     }
     // A cell's budget; cells retried at the low threshold (nothing found at the first, so no
     // amount) get the equal share.
@@ -682,31 +675,23 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
     scratch.deferred = [0; DEFER_WORDS];
     let mut pooled = 0usize;
     let mut selected = 0usize;
-    for j in 0..grid.rows {
-        // Scores at the first threshold for the whole row of cells at once (long rows for the
-        // vector kernel, each ring pixel scored once); per-cell scoring if the band won't fit.
-        let (_, by0, _, by1) = grid.cell(0, j);
-        let band = by1 > by0 && fill_band(img, grid, by0, by1, cfg.fast_threshold, scratch);
-        for i in 0..grid.cols {
-            let (x0, y0, x1, y1) = grid.cell(i, j);
-            if x1 <= x0 || y1 <= y0 {
-                continue;
-            }
-            let mut found = if band {
-                detect_cell_in_band(img, (x0, y0, x1, y1), by0 - 1, scratch)
-            } else {
-                detect_cell(img, (x0, y0, x1, y1), cfg.fast_threshold, scratch)
-            };
-            let a = amount(&scratch.cell, found);
+    first_threshold_cells(
+        img,
+        grid,
+        cfg.fast_threshold,
+        scratch,
+        |i, j, rect, found, s| {
+            let mut found = found;
+            let a = amount(&s.cell, found);
             let retried = found == 0 && cfg.fast_min_threshold > 0;
             if retried {
                 if defer {
                     let k = j * grid.cols + i;
-                    scratch.deferred[k / 64] |= 1 << (k % 64);
-                    continue;
+                    s.deferred[k / 64] |= 1 << (k % 64);
+                    return;
                 }
                 ls.fallback_cells += 1;
-                found = detect_cell(img, (x0, y0, x1, y1), cfg.fast_min_threshold, scratch);
+                found = detect_cell(img, rect, cfg.fast_min_threshold, s);
             }
             let n_cell = n_cell_of(i, j, a, retried);
             selected += pool_cell(
@@ -715,13 +700,13 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
                 cfg.reserve_per_selected,
                 scale,
                 costmap,
-                scratch,
+                s,
                 ls,
                 &mut pooled,
                 dropped,
             );
-        }
-    }
+        },
+    );
     if defer && selected < budget {
         for j in 0..grid.rows {
             for i in 0..grid.cols {
@@ -758,6 +743,36 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
     }
     kept.sort_unstable_by(by_strength);
     n
+}
+
+/// FAST at threshold `t` with suppression in every non-empty cell of `grid`, row of cells by
+/// row of cells: scores for the whole row at once (long rows for the vector kernel, each ring
+/// pixel scored once; per-cell scoring if the band won't fit). `f(i, j, rect, found, scratch)`
+/// sees each cell's corners in `scratch.cell[..found]`.
+fn first_threshold_cells<const P: usize, const W: usize, const C: usize>(
+    img: &ImageView<'_>,
+    grid: &Grid,
+    t: u8,
+    scratch: &mut OrbScratch<P, W, C>,
+    mut f: impl FnMut(usize, usize, (usize, usize, usize, usize), usize, &mut OrbScratch<P, W, C>),
+) {
+    for j in 0..grid.rows {
+        let (_, by0, _, by1) = grid.cell(0, j);
+        let band = by1 > by0 && fill_band(img, grid, by0, by1, t, scratch);
+        for i in 0..grid.cols {
+            let rect = grid.cell(i, j);
+            let (x0, y0, x1, y1) = rect;
+            if x1 <= x0 || y1 <= y0 {
+                continue;
+            }
+            let found = if band {
+                detect_cell_in_band(img, rect, by0 - 1, scratch)
+            } else {
+                detect_cell(img, rect, t, scratch)
+            };
+            f(i, j, rect, found, scratch);
+        }
+    }
 }
 
 /// Ranks the `found` corners in `scratch.cell` (× costmap quality) and moves the best
