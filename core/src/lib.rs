@@ -53,6 +53,11 @@
 #[cfg(test)]
 extern crate std;
 
+/// Whether the target has the vector units the lane-wise kernels (ORB, pyramid, stereo) are
+/// written for: x86-64 and AArch64. Elsewhere (Cortex-M) the per-pixel reference kernels run:
+/// the same results, without the lanes' wasted scalar work.
+pub(crate) const VECTOR_UNITS: bool = cfg!(any(target_arch = "x86_64", target_arch = "aarch64"));
+
 pub mod ba;
 pub mod camera;
 pub mod cnn;

@@ -377,7 +377,7 @@ fn coefficient(dst: usize, src_len: usize, ratio: f32) -> (usize, i32) {
 /// Preconditions (checked by the caller): `dw ≤ MAX_IMAGE_WIDTH`, buffers hold their images.
 #[inline]
 pub fn resize_bilinear(src: &[u8], sw: usize, sh: usize, dst: &mut [u8], dw: usize, dh: usize) {
-    if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) {
+    if crate::VECTOR_UNITS {
         resize_bilinear_rows(src, sw, sh, dst, dw, dh);
     } else {
         resize_bilinear_scalar(src, sw, sh, dst, dw, dh);

@@ -360,7 +360,7 @@ pub fn match_into<const B: usize, const N: usize>(
 /// Lanes of [`sad_scan`]: the `2·SAD_SEARCH_RADIUS + 1` shifts, padded to a vector width where
 /// there are vector units (x86-64, AArch64); exactly the shifts elsewhere (Cortex-M: scalar, so
 /// padding lanes would be wasted work).
-const SAD_LANES: usize = if cfg!(any(target_arch = "x86_64", target_arch = "aarch64")) {
+const SAD_LANES: usize = if crate::VECTOR_UNITS {
     16
 } else {
     2 * SAD_SEARCH_RADIUS + 1

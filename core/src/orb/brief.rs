@@ -466,7 +466,7 @@ pub fn describe(
         && (y + R + 1)
             .checked_mul(width)
             .is_some_and(|e| e <= blurred.len());
-    if !inside || !super::VECTOR_UNITS {
+    if !inside || !crate::VECTOR_UNITS {
         return describe_checked(blurred, width, x, y, rot);
     }
     // The (2R + 1)² window around the keypoint copied once, then every sample is an index

@@ -89,7 +89,7 @@ pub const BLOCK: usize = 32;
 /// `FAST_RADIUS ≤ x0 ≤ x1 ≤ width − FAST_RADIUS`, `out.len() ≥ x1 − x0`, `t ≥ 1`.
 #[inline]
 pub fn score_row(img: &ImageView<'_>, y: usize, x0: usize, x1: usize, t: u8, out: &mut [u8]) {
-    if super::VECTOR_UNITS {
+    if crate::VECTOR_UNITS {
         score_row_blocks(img, y, x0, x1, t, out);
     } else {
         score_row_scalar(img, y, x0, x1, t, out);

@@ -52,14 +52,10 @@ pub mod orientation;
 use crate::costmap::{quality, CostmapView};
 use crate::image::ImageView;
 use crate::pyramid::{Pyramid, MAX_LEVELS};
+use crate::VECTOR_UNITS;
 
 /// A 256-bit binary descriptor (bit `i` of the pattern in bit `i % 8` of byte `i / 8`).
 pub type Descriptor = [u8; 32];
-
-/// Whether the target has vector units that the lane-wise kernels are written for (x86-64,
-/// AArch64). Elsewhere (Cortex-M) the per-pixel reference kernels run: the same results, without
-/// the lanes' wasted scalar work.
-pub(crate) const VECTOR_UNITS: bool = cfg!(any(target_arch = "x86_64", target_arch = "aarch64"));
 
 /// Keypoints stay this far inside their level, px (ORB-SLAM2's `EDGE_THRESHOLD`).
 pub const EDGE_THRESHOLD: usize = 19;

@@ -5,8 +5,8 @@
 //! symmetric under transposition. Moments are exact integer sums; the angle is in degrees,
 //! in `[0, 360)`, through `math::atan2` (libm), so bit-identical on every target.
 
-use super::VECTOR_UNITS;
 use crate::image::ImageView;
+use crate::VECTOR_UNITS;
 
 /// Radius of the orientation disc, px (ORB's `HALF_PATCH_SIZE`: patch 31).
 pub const HALF_PATCH: usize = 15;
