@@ -196,6 +196,10 @@ pub fn conv3x3_image(
     cout: usize,
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if let Some(r) = super::avx2::conv3x3_image(src, row_stride, s, out, cout, layer) {
+        return r;
+    }
     if wide::ENABLED {
         wide::conv3x3_image(src, row_stride, s, out, cout, layer)
     } else {
@@ -224,6 +228,10 @@ pub fn conv3x3(
     cout: usize,
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if let Some(r) = super::avx2::conv3x3(src, row_stride, s, out, cout, layer) {
+        return r;
+    }
     conv3x3_impl(src, row_stride, s, out, cout, layer)
 }
 
@@ -235,6 +243,10 @@ pub fn depthwise3x3(
     out: &mut [i8],
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if let Some(r) = super::avx2::depthwise3x3(src, s, out, layer) {
+        return r;
+    }
     if wide::ENABLED {
         wide::depthwise3x3(src, s, out, layer)
     } else {
@@ -344,6 +356,10 @@ pub fn pointwise(
     cout: usize,
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if let Some(r) = super::avx2::pointwise(src, s, out, cout, layer) {
+        return r;
+    }
     if wide::ENABLED {
         wide::pointwise(src, s, out, cout, layer)
     } else {
@@ -353,6 +369,10 @@ pub fn pointwise(
 
 /// [`ops::add`], fast ([`wide::add`] where [`wide::ENABLED`]).
 pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), KernelError> {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if let Some(r) = super::avx2::add(a, b, out, q) {
+        return r;
+    }
     if wide::ENABLED {
         wide::add(a, b, out, q)
     } else {
@@ -362,6 +382,10 @@ pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), 
 
 /// [`ops::add_in_place`], fast ([`wide::add_in_place`] where [`wide::ENABLED`]).
 pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), KernelError> {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if let Some(r) = super::avx2::add_in_place(a, b, q) {
+        return r;
+    }
     if wide::ENABLED {
         wide::add_in_place(a, b, q)
     } else {

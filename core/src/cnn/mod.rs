@@ -25,6 +25,8 @@
 //! register-lean kernels on the Cortex-M7 ([`wide::ENABLED`]); both are tested against [`ops`].
 //! [`Model::run_observed`] calls back after each op (the host benchmark's per-op profile).
 
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+pub mod avx2;
 pub mod fast;
 pub mod format;
 pub mod ops;

@@ -532,6 +532,116 @@ proptest! {
         prop_assert_eq!(&a, &c);
     }
 
+    /// The AVX2 kernels against the references, at the channel counts they cover (depthwise:
+    /// divisors and multiples of 16; pointwise: any input, outputs in whole 8-lane blocks;
+    /// stem: one channel to four), rows wider than one 16-lane chunk with ragged tails, both
+    /// strides; with network-sized multipliers they must take the layer (`Some`), with large
+    /// ones (some `M ≥ 1/4`) they may decline it.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[test]
+    fn avx2_kernels_are_bit_identical(seed in any::<u64>(), h in 1usize..8, w in 1usize..45,
+                                      ci in 0usize..8, cin_pw in 1usize..66, co in 1usize..9,
+                                      s2 in any::<bool>(), big in 0usize..3) {
+        use super::avx2;
+        let mut rng = Rng::new(seed);
+        let stride = if s2 { 2 } else { 1 };
+        let zp = (rng.below(256) as i32 - 128) as i8;
+        let scale = [1.0, 60.0, 3000.0][big];
+        let cdw = [1usize, 2, 4, 8, 16, 32, 48, 64][ci];
+        let cout = 8 * co;
+        for (kind, cin) in [(tag::DEPTHWISE3X3, cdw), (tag::POINTWISE, cin_pw)] {
+            let shape = Shape::new(h, w, cin);
+            let src: Vec<i8> = rand_bytes(&mut rng, h * w * cin).into_iter().map(|b| b as i8).collect();
+            let st = if kind == tag::POINTWISE { 1 } else { stride };
+            let mut spec = conv_spec(&mut rng, kind, 1, cin, cout, st, zp);
+            let fan = if kind == tag::POINTWISE { cin as f64 } else { 9.0 };
+            let m = scale / (fan.sqrt() * 200.0);
+            spec.channels = channel_table(&mut rng, usize::from(spec.cout), m * 0.5, m * 2.0, 2000);
+            let layer = Layer {
+                weights: &spec.weights,
+                channels: Channels::new(&spec.channels, usize::from(spec.cout)).unwrap(),
+                in_zp: i32::from(zp),
+                out: spec.out,
+                stride: usize::from(st),
+            };
+            let oc = usize::from(spec.cout);
+            let n = shape.strided(usize::from(st), oc).len().unwrap();
+            let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+            let taken = if kind == tag::DEPTHWISE3X3 {
+                ops::depthwise3x3(&src, shape, &mut a, &layer).unwrap();
+                avx2::depthwise3x3(&src, shape, &mut b, &layer)
+            } else {
+                ops::pointwise(&src, shape, &mut a, oc, &layer).unwrap();
+                avx2::pointwise(&src, shape, &mut b, oc, &layer)
+            };
+            match taken {
+                Some(r) => { r.unwrap(); prop_assert_eq!(&a, &b); }
+                None => prop_assert!(big > 0 || cin > avx2::MAX_CHANNELS, "declined a network-sized layer"),
+            }
+        }
+        let img = rand_bytes(&mut rng, h * (w + 3));
+        let mut spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, 4, stride, 0);
+        let m = scale / (3.0 * 200.0);
+        spec.channels = channel_table(&mut rng, 4, m * 0.5, m * 2.0, 2000);
+        let layer = Layer {
+            weights: &spec.weights,
+            channels: Channels::new(&spec.channels, 4).unwrap(),
+            in_zp: 0,
+            out: spec.out,
+            stride: usize::from(stride),
+        };
+        let s1 = Shape::new(h, w, 1);
+        let n = s1.strided(usize::from(stride), 4).len().unwrap();
+        let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+        ops::conv3x3(&img, w + 3, s1, &mut a, 4, &layer).unwrap();
+        match avx2::conv3x3_image(&img, w + 3, s1, &mut b, 4, &layer) {
+            Some(r) => { r.unwrap(); prop_assert_eq!(&a, &b); }
+            None => prop_assert!(big > 0, "declined the stem"),
+        }
+        // A 3×3 convolution of an int8 tensor to a few channels (the decoder head).
+        let cc = 1 + co % avx2::MAX_CONV_OUT;
+        let cin = [1usize, 3, 8, 16, 24, 48, 5, 64][ci];
+        let shape = Shape::new(h, w, cin);
+        let src: Vec<i8> = rand_bytes(&mut rng, h * w * cin).into_iter().map(|b| b as i8).collect();
+        let mut spec = conv_spec(&mut rng, tag::CONV3X3, 1, cin, cc, 1, zp);
+        let m = scale / ((9.0 * cin as f64).sqrt() * 200.0);
+        spec.channels = channel_table(&mut rng, cc, m * 0.5, m * 2.0, 2000);
+        let layer = Layer {
+            weights: &spec.weights,
+            channels: Channels::new(&spec.channels, cc).unwrap(),
+            in_zp: i32::from(zp),
+            out: spec.out,
+            stride: 1,
+        };
+        let n = h * w * cc;
+        let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+        ops::conv3x3(&src, w * cin, shape, &mut a, cc, &layer).unwrap();
+        match avx2::conv3x3(&src, w * cin, shape, &mut b, cc, &layer) {
+            Some(r) => { r.unwrap(); prop_assert_eq!(&a, &b); }
+            None => prop_assert!(big > 0, "declined the head conv"),
+        }
+        // The residual add, out of place and in place, with ragged lengths.
+        let len = h * w * cin_pw;
+        let xa: Vec<i8> = rand_bytes(&mut rng, len).into_iter().map(|v| v as i8).collect();
+        let xb: Vec<i8> = rand_bytes(&mut rng, len).into_iter().map(|v| v as i8).collect();
+        let bz = (rng.below(256) as i32 - 128) as i8;
+        let mut q = add_quant(&mut rng, zp, bz);
+        if big == 2 {
+            q.out_mult = Multiplier::from_f64(0.3 + f64::from(rng.next_f32())).unwrap();
+        }
+        let (mut a, mut b) = (vec![0i8; len], vec![0i8; len]);
+        ops::add(&xa, &xb, &mut a, &q).unwrap();
+        match avx2::add(&xa, &xb, &mut b, &q) {
+            Some(r) => { r.unwrap(); prop_assert_eq!(&a, &b); }
+            None => prop_assert!(big == 2, "declined an exporter's add"),
+        }
+        let mut c = xa.clone();
+        if let Some(r) = avx2::add_in_place(&mut c, &xb, &q) {
+            r.unwrap();
+            prop_assert_eq!(&a, &c);
+        }
+    }
+
     /// Random bytes never panic the parser.
     #[test]
     fn fuzz_random_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..512), magic in any::<bool>()) {

@@ -1,0 +1,1000 @@
+//! Kernels for x86-64 built with AVX2 (the host's x86-64-v3 build), bit-identical to the
+//! references in [`super::ops`]; written with explicit 256-bit instructions through
+//! `safe_arch` (safe wrappers over `core::arch`, compiled only where the target has the
+//! feature), because LLVM does not form the pair-summing `vpmaddwd` from portable code.
+//!
+//! Every product is one lane of `vpmaddwd` (`i16 × i16`, adjacent pairs summed into an `i32`),
+//! exact for any int8 operands, with both halves of each lane used:
+//! - **pointwise**: a lane holds an output channel, its pair two input channels
+//!   (`[cin/2][cout]` weight vectors built once per call); each pixel's input pair is one
+//!   broadcast `i32`, and `P × NB` accumulators stay in registers over the reduction;
+//! - **depthwise**: a lane holds a `(pixel, channel)` of a flattened output row, its pair two
+//!   taps (tap rows interleaved bytewise, then sign-extended); the nine taps are four pairs and
+//!   one tap paired with zero. Input rows are staged once into padded rows (the zero point in
+//!   the pad, so border pixels need no special case), split into even and odd columns for
+//!   stride 2, so the taps of consecutive outputs are contiguous;
+//! - **stem** (the one-channel `u8` image, four output channels): a lane holds an output pixel,
+//!   its pair two taps; the four channel vectors are transposed into `h × w × 4` bytes.
+//!
+//! The activation zero point is folded into the bias (`bias − z·Σw`, wrapping `i32`, exact).
+//! Requantisation is [`super::quant::requantize`] for multipliers `M < 1/4` (`s ≥ 32`, every
+//! channel of a quantised network: see [`super::wide::rq_hi`]) on eight lanes at a time; a layer
+//! with a larger multiplier, a channel count these kernels do not cover, or rows wider than the
+//! stack buffers goes to [`super::wide`] (each kernel returns `None` then).
+
+use safe_arch::*;
+
+use super::ops::{self, w8, KernelError, Layer, Shape};
+use super::quant::Multiplier;
+
+/// Widest layer (channels in or out) these kernels take.
+pub const MAX_CHANNELS: usize = 64;
+/// Largest padded, staged input row of a depthwise layer, bytes (`(w + 2) · c`; Kitti's widest
+/// is 7 584).
+pub const MAX_ROW_BYTES: usize = 8192;
+/// Longest stem output row (Kitti's is 621).
+pub const MAX_STEM_ROW: usize = 1024;
+/// Bytes of slack after a staged row: the last 16-lane chunk may read past the row's end.
+const SLACK: usize = 64;
+
+const MAX_VECS: usize = MAX_CHANNELS / 8;
+/// Largest pointwise weight table, vectors: `⌈cin/2⌉ · cout/8`.
+const MAX_PW_VECS: usize = MAX_CHANNELS / 2 * MAX_VECS;
+
+/// Eight-lane requantisation parameters: folded bias, Q31 mantissa, the mantissa of the
+/// neighbouring lane (for the odd lanes' `vpmuludq`), and `s − 32`.
+#[derive(Clone, Copy)]
+struct RqV {
+    fb: m256i,
+    mant: m256i,
+    mant_sw: m256i,
+    sh: m256i,
+}
+
+fn s_of(m: Multiplier) -> i32 {
+    30 - i32::from(m.shift)
+}
+
+/// Whether every channel's multiplier is below 1/4 (`s ≥ 32`).
+fn all_hi(layer: &Layer<'_>, n: usize) -> bool {
+    n <= MAX_CHANNELS
+        && layer.channels.len() == n
+        && (0..n).all(|c| s_of(layer.channels.get(c).1) >= 32)
+}
+
+/// The parameters of eight lanes, lane `l` carrying channel `ch(l)` with folded bias `fb(c)`.
+fn rq_lanes(layer: &Layer<'_>, fb: &impl Fn(usize) -> i32, ch: impl Fn(usize) -> usize) -> RqV {
+    let (mut b, mut m, mut ms, mut s) = ([0i32; 8], [0i32; 8], [0i32; 8], [0i32; 8]);
+    for l in 0..8 {
+        let c = ch(l);
+        let (_, mc) = layer.channels.get(c);
+        let (_, mn) = layer.channels.get(ch(l ^ 1));
+        b[l] = fb(c);
+        m[l] = mc.mantissa;
+        ms[l] = mn.mantissa;
+        s[l] = s_of(mc) - 32;
+    }
+    RqV {
+        fb: m256i::from(b),
+        mant: m256i::from(m),
+        mant_sw: m256i::from(ms),
+        sh: m256i::from(s),
+    }
+}
+
+/// [`super::wide::rq_hi`] on eight lanes: `acc` already holds the folded bias.
+#[inline(always)]
+fn rq(acc: m256i, r: &RqV) -> m256i {
+    let ax = abs_i32_m256i(acc);
+    let pe = mul_u64_low_bits_m256i(ax, r.mant);
+    let po = mul_u64_low_bits_m256i(shr_imm_u64_m256i::<32>(ax), r.mant_sw);
+    let hi = blend_imm_i32_m256i::<0b1010_1010>(shr_imm_u64_m256i::<32>(pe), po);
+    // `sh ≤ 29`; the mask tells LLVM so, which drops the out-of-range select it would add.
+    let k = shr_each_u32_m256i(hi, bitand_m256i(r.sh, set_splat_i32_m256i(31)));
+    let q = shr_imm_u32_m256i::<1>(add_i32_m256i(k, set_splat_i32_m256i(1)));
+    sign_apply_i32_m256i(q, acc)
+}
+
+/// Output zero point and clamp, splatted.
+#[derive(Clone, Copy)]
+struct Out {
+    zp: m256i,
+    lo: m256i,
+    hi: m256i,
+}
+
+impl Out {
+    fn new(layer: &Layer<'_>) -> Self {
+        Self {
+            zp: set_splat_i16_m256i(i16::from(layer.out.zero_point)),
+            lo: set_splat_i8_m256i(layer.out.lo),
+            hi: set_splat_i8_m256i(layer.out.hi),
+        }
+    }
+
+    /// Four vectors of requantised `i32` → 32 bytes `a0‥7 b0‥7 c0‥7 d0‥7`, zero point added and
+    /// clamped. `|q| < 2³⁰`, so the saturating packs only move values already outside the
+    /// clamp, which then lands them on the same bound as the reference's `i32` clamp.
+    #[inline(always)]
+    fn pack4(&self, a: m256i, b: m256i, c: m256i, d: m256i) -> m256i {
+        let ab = add_saturating_i16_m256i(pack_i32_to_i16_m256i(a, b), self.zp);
+        let cd = add_saturating_i16_m256i(pack_i32_to_i16_m256i(c, d), self.zp);
+        let x = pack_i16_to_i8_m256i(ab, cd);
+        let x = shuffle_av_i32_all_m256i(x, m256i::from([0i32, 4, 1, 5, 2, 6, 3, 7]));
+        min_i8_m256i(max_i8_m256i(x, self.lo), self.hi)
+    }
+}
+
+#[inline(always)]
+fn ld128(s: &[i8], at: usize) -> m128i {
+    match s.get(at..at + 16).map(<&[i8; 16]>::try_from) {
+        Some(Ok(a)) => m128i::from(*a),
+        // Unreachable: every caller's slices were checked (or padded) for the reads it makes.
+        _ => zeroed_m128i(),
+    }
+}
+
+#[inline(always)]
+fn ld128u(s: &[u8], at: usize) -> m128i {
+    match s.get(at..at + 16).map(<&[u8; 16]>::try_from) {
+        Some(Ok(a)) => m128i::from(*a),
+        _ => zeroed_m128i(),
+    }
+}
+
+/// Stores the first `n ≤ 32` bytes of `v` at `o[at..]`.
+#[inline(always)]
+fn store(o: &mut [i8], at: usize, n: usize, v: m256i) {
+    if n == 32 {
+        if let Some(Ok(d)) = o.get_mut(at..at + 32).map(<&mut [i8; 32]>::try_from) {
+            store_unaligned_m256i(d, v);
+            return;
+        }
+    }
+    let t: [i8; 32] = v.into();
+    // Constant lengths for the common cases, so these are single moves, not `memcpy` calls.
+    match (n, o.get_mut(at..at + n)) {
+        (16, Some(d)) => d.copy_from_slice(&t[..16]),
+        (8, Some(d)) => d.copy_from_slice(&t[..8]),
+        (_, Some(d)) => d.copy_from_slice(&t[..n]),
+        (_, None) => {}
+    }
+}
+
+/// An `i16` pair as one `i32` lane (`a` low, `b` high).
+fn pair(a: i32, b: i32) -> i32 {
+    ((a as u16 as u32) | ((b as u16 as u32) << 16)) as i32
+}
+
+fn ok<T>(r: Result<T, KernelError>) -> Result<T, Option<Result<T, KernelError>>> {
+    r.map_err(|e| Some(Err(e)))
+}
+
+// ------------------------------------------------------------------------------------------
+// Pointwise.
+
+/// [`ops::pointwise`] with AVX2 (see the module docs); `None` when the layer is not covered.
+pub fn pointwise(
+    src: &[i8],
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Option<Result<Shape, KernelError>> {
+    let os = match ok(ops::check_pointwise(src.len(), s, out.len(), cout, layer)) {
+        Ok(os) => os,
+        Err(e) => return e,
+    };
+    let cin = s.c;
+    let kp = cin.div_ceil(2);
+    let nb = cout / 8;
+    if !cout.is_multiple_of(8) || cout > MAX_CHANNELS || cin > MAX_CHANNELS || !all_hi(layer, cout)
+    {
+        return None;
+    }
+    let w = layer.weights;
+    let zp = layer.in_zp;
+    let fb = |co: usize| {
+        let ws = w[co * cin..(co + 1) * cin]
+            .iter()
+            .fold(0i32, |t, &v| t.wrapping_add(w8(v)));
+        layer.channels.get(co).0.wrapping_sub(zp.wrapping_mul(ws))
+    };
+    let mut rqs = [RqV {
+        fb: zeroed_m256i(),
+        mant: zeroed_m256i(),
+        mant_sw: zeroed_m256i(),
+        sh: zeroed_m256i(),
+    }; MAX_VECS];
+    for (j, r) in rqs[..nb].iter_mut().enumerate() {
+        *r = rq_lanes(layer, &fb, |l| 8 * j + l);
+    }
+    // wv[k·nb + j], lane l: (w[8j + l][2k], w[8j + l][2k + 1]).
+    let mut wv = [zeroed_m256i(); MAX_PW_VECS];
+    for k in 0..kp {
+        for j in 0..nb {
+            let mut lanes = [0i32; 8];
+            for (l, v) in lanes.iter_mut().enumerate() {
+                let row = &w[(8 * j + l) * cin..(8 * j + l + 1) * cin];
+                let b = if 2 * k + 1 < cin {
+                    w8(row[2 * k + 1])
+                } else {
+                    0
+                };
+                *v = pair(w8(row[2 * k]), b);
+            }
+            wv[k * nb + j] = m256i::from(lanes);
+        }
+    }
+    let n = s.h * s.w;
+    let g = Pw {
+        src: &src[..n * cin],
+        cin,
+        kp,
+        nb,
+        cout,
+        wv: &wv[..kp * nb],
+        rq: &rqs,
+        out: Out::new(layer),
+    };
+    let out = &mut out[..n * cout];
+    let mut b0 = 0;
+    while b0 < nb {
+        let left = nb - b0;
+        b0 += match left {
+            // Accumulators P·NB, plus NB weights (shared by the P pixels) and a broadcast,
+            // within AVX2's sixteen registers (a spilling tile measured 1.5× slower).
+            6.. => g.run::<6, 1>(b0, out),
+            4 | 5 => g.run::<4, 2>(b0, out),
+            3 => g.run::<3, 3>(b0, out),
+            2 => g.run::<2, 4>(b0, out),
+            _ => g.run::<1, 8>(b0, out),
+        };
+    }
+    Some(Ok(os))
+}
+
+struct Pw<'a> {
+    src: &'a [i8],
+    cin: usize,
+    kp: usize,
+    nb: usize,
+    cout: usize,
+    wv: &'a [m256i],
+    rq: &'a [RqV; MAX_VECS],
+    out: Out,
+}
+
+impl Pw<'_> {
+    /// Output blocks `b0 .. b0 + NB` of every pixel, `P` pixels per register tile; returns `NB`.
+    fn run<const NB: usize, const P: usize>(&self, b0: usize, out: &mut [i8]) -> usize {
+        let n = self.src.len() / self.cin;
+        let mut p0 = 0;
+        while p0 + P <= n {
+            self.tile::<NB, P>(b0, p0, out);
+            p0 += P;
+        }
+        while p0 < n {
+            self.tile::<NB, 1>(b0, p0, out);
+            p0 += 1;
+        }
+        NB
+    }
+
+    #[inline(always)]
+    fn tile<const NB: usize, const P: usize>(&self, b0: usize, p0: usize, out: &mut [i8]) {
+        let (cin, kp) = (self.cin, self.kp);
+        // The tile's input pairs, sign-extended: pixel p's pair k is xs[p·kp + k].
+        let mut xs = [[0i32; MAX_CHANNELS / 2]; P];
+        let xs = xs.as_flattened_mut();
+        let tile = &self.src[p0 * cin..(p0 + P) * cin];
+        if cin.is_multiple_of(2) {
+            // Pixels are whole pairs, so the tile's bytes sign-extended sixteen at a time
+            // are the pair array itself.
+            let (src16, rest) = tile.as_chunks::<16>();
+            let (dst, _) = xs.as_chunks_mut::<8>();
+            for (d, s) in dst.iter_mut().zip(src16) {
+                let d: &mut [i8; 32] = bytemuck::cast_mut(d);
+                store_unaligned_m256i(d, convert_to_i16_m256i_from_i8_m128i(m128i::from(*s)));
+            }
+            let done = src16.len() * 8;
+            let (pairs, _) = rest.as_chunks::<2>();
+            for (d, v) in xs[done..].iter_mut().zip(pairs) {
+                *d = pair(i32::from(v[0]), i32::from(v[1]));
+            }
+        } else {
+            for (p, px) in tile.chunks_exact(cin).enumerate() {
+                let x = &mut xs[p * kp..(p + 1) * kp];
+                let (pairs, rest) = px.as_chunks::<2>();
+                for (d, v) in x.iter_mut().zip(pairs) {
+                    *d = pair(i32::from(v[0]), i32::from(v[1]));
+                }
+                if let [v] = rest {
+                    x[pairs.len()] = pair(i32::from(*v), 0);
+                }
+            }
+        }
+        let xs = &xs[..P * kp];
+        let mut acc = [[zeroed_m256i(); NB]; P];
+        for a in acc.iter_mut() {
+            for (j, v) in a.iter_mut().enumerate() {
+                *v = self.rq[b0 + j].fb;
+            }
+        }
+        for k in 0..kp {
+            let wk = &self.wv[k * self.nb + b0..k * self.nb + b0 + NB];
+            for (p, a) in acc.iter_mut().enumerate() {
+                let xv = set_splat_i32_m256i(xs[p * kp + k]);
+                for (v, &wj) in a.iter_mut().zip(wk) {
+                    *v = add_i32_m256i(*v, mul_i16_horizontal_add_m256i(xv, wj));
+                }
+            }
+        }
+        let mut q = [[zeroed_m256i(); NB]; P];
+        for (qp, a) in q.iter_mut().zip(&acc) {
+            for (j, v) in qp.iter_mut().enumerate() {
+                *v = rq(a[j], &self.rq[b0 + j]);
+            }
+        }
+        if NB == self.nb {
+            // Whole pixels: the tile's outputs are contiguous, packed 32 bytes at a time.
+            let q = q.as_flattened();
+            let base = p0 * self.cout;
+            let mut j = 0;
+            while j < q.len() {
+                let v = match q.len() - j {
+                    4.. => self.out.pack4(q[j], q[j + 1], q[j + 2], q[j + 3]),
+                    3 => self.out.pack4(q[j], q[j + 1], q[j + 2], q[j + 2]),
+                    2 => self.out.pack4(q[j], q[j + 1], q[j], q[j + 1]),
+                    _ => self.out.pack4(q[j], q[j], q[j], q[j]),
+                };
+                let m = (q.len() - j).min(4);
+                store(out, base + 8 * j, 8 * m, v);
+                j += m;
+            }
+            return;
+        }
+        for (p, q) in q.iter().enumerate() {
+            let base = (p0 + p) * self.cout + 8 * b0;
+            let mut j = 0;
+            while j < NB {
+                let m = (NB - j).min(4);
+                let v = match m {
+                    4 => self.out.pack4(q[j], q[j + 1], q[j + 2], q[j + 3]),
+                    3 => self.out.pack4(q[j], q[j + 1], q[j + 2], q[j + 2]),
+                    2 => self.out.pack4(q[j], q[j + 1], q[j], q[j + 1]),
+                    _ => self.out.pack4(q[j], q[j], q[j], q[j]),
+                };
+                store(out, base + 8 * j, 8 * m, v);
+                j += m;
+            }
+        }
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// Depthwise.
+
+/// Staged input rows of a depthwise layer: three padded rows (stride 1) or their even and odd
+/// columns (stride 2), in a ring indexed by `(iy + 1) mod 3`.
+struct Rows {
+    a: [[i8; MAX_ROW_BYTES + SLACK]; 3],
+    b: [[i8; MAX_ROW_BYTES + SLACK]; 3],
+    tag: [isize; 3],
+}
+
+/// [`ops::depthwise3x3`] with AVX2 (see the module docs); `None` when the layer is not covered
+/// (channels neither a divisor nor a multiple of 16, or more than [`MAX_CHANNELS`]).
+pub fn depthwise3x3(
+    src: &[i8],
+    s: Shape,
+    out: &mut [i8],
+    layer: &Layer<'_>,
+) -> Option<Result<Shape, KernelError>> {
+    let c = s.c;
+    let os = match ok(c
+        .checked_mul(9)
+        .ok_or(KernelError)
+        .and_then(|wl| ops::check_3x3(src, s.w * c, s, out, c, wl, layer)))
+    {
+        Ok(os) => os,
+        Err(e) => return e,
+    };
+    let period = if c.is_multiple_of(16) {
+        c
+    } else if 16_usize.is_multiple_of(c) {
+        16
+    } else {
+        return None;
+    };
+    let st = layer.stride;
+    if (s.w + 2) * c > MAX_ROW_BYTES || !all_hi(layer, c) {
+        return None;
+    }
+    let w = &layer.weights[..9 * c];
+    let zp = layer.in_zp;
+    let fb = |ch: usize| {
+        let ws = (0..9).fold(0i32, |t, k| t.wrapping_add(w8(w[k * c + ch])));
+        layer.channels.get(ch).0.wrapping_sub(zp.wrapping_mul(ws))
+    };
+    // Per 16-lane chunk of the period: requantisation and weights of both halves.
+    let sets = period / 16;
+    let zero = RqV {
+        fb: zeroed_m256i(),
+        mant: zeroed_m256i(),
+        mant_sw: zeroed_m256i(),
+        sh: zeroed_m256i(),
+    };
+    let mut rqs = [[zero; 2]; MAX_CHANNELS / 16];
+    let mut wv = [[[zeroed_m256i(); 2]; 5]; MAX_CHANNELS / 16];
+    for g in 0..sets {
+        for h in 0..2 {
+            let ch = |l: usize| (16 * g + 8 * h + l) % c;
+            rqs[g][h] = rq_lanes(layer, &fb, ch);
+            for t in 0..5 {
+                let mut lanes = [0i32; 8];
+                for (l, v) in lanes.iter_mut().enumerate() {
+                    let a = w8(w[2 * t * c + ch(l)]);
+                    let b = if t < 4 {
+                        w8(w[(2 * t + 1) * c + ch(l)])
+                    } else {
+                        0
+                    };
+                    *v = pair(a, b);
+                }
+                wv[g][t][h] = m256i::from(lanes);
+            }
+        }
+    }
+    let out_q = Out::new(layer);
+    let zp8 = zp as i8;
+    let mut rows = Rows {
+        a: [[zp8; MAX_ROW_BYTES + SLACK]; 3],
+        b: [[zp8; MAX_ROW_BYTES + SLACK]; 3],
+        tag: [isize::MIN; 3],
+    };
+    let flat = os.w * c;
+    let row = s.w * c;
+    for oy in 0..os.h {
+        for ky in 0..3 {
+            let iy = (oy * st + ky) as isize - 1;
+            let r = (iy + 1) as usize % 3;
+            if rows.tag[r] != iy {
+                rows.tag[r] = iy;
+                let line = (iy >= 0 && (iy as usize) < s.h)
+                    .then(|| &src[iy as usize * row..(iy as usize + 1) * row]);
+                stage(&mut rows.a[r], &mut rows.b[r], line, s.w, c, st, zp8);
+            }
+        }
+        let r = |ky: usize| (oy * st + ky) % 3;
+        // Tap t = 3·ky + kx of flattened output lane f is byte f of tap row t; as 16-byte
+        // chunks, all cut to the same length so the loop below indexes without checks.
+        let nch = flat.div_ceil(16);
+        let tap_row = |t: usize| -> &[[i8; 16]] {
+            let (ky, kx) = (t / 3, t % 3);
+            let ri = r(ky);
+            let (buf, off) = match (st, kx) {
+                (1, _) => (&rows.a[ri], kx * c),
+                (_, 0) => (&rows.a[ri], 0),
+                (_, 1) => (&rows.b[ri], 0),
+                _ => (&rows.a[ri], c),
+            };
+            let (ch, _) = buf[off..].as_chunks::<16>();
+            ch.get(..nch).unwrap_or(&[])
+        };
+        let tr: [&[[i8; 16]]; 9] = core::array::from_fn(tap_row);
+        let n = tr.iter().map(|t| t.len()).min().unwrap_or(0);
+        let tr: [&[[i8; 16]]; 9] = core::array::from_fn(|t| &tr[t][..n]);
+        let orow = &mut out[oy * flat..(oy + 1) * flat];
+        // Two 16-lane chunks per pass: one pack and one 32-byte store.
+        // The chunk's weight set (chunks cycle through the `sets` of a period).
+        let (mut i, mut g) = (0, 0);
+        while i < n {
+            let g1 = if g + 1 == sets { 0 } else { g + 1 };
+            let (q0, q1) = dw_chunk(&tr, i, &wv[g], &rqs[g]);
+            let (q2, q3) = if i + 1 < n {
+                dw_chunk(&tr, i + 1, &wv[g1], &rqs[g1])
+            } else {
+                (q0, q1)
+            };
+            g = if g1 + 1 == sets { 0 } else { g1 + 1 };
+            let f0 = 16 * i;
+            store(orow, f0, (flat - f0).min(32), out_q.pack4(q0, q1, q2, q3));
+            i += 2;
+        }
+    }
+    Some(Ok(os))
+}
+
+/// One 16-lane chunk `i` of a depthwise output row: nine taps as four pairs and a single.
+#[inline(always)]
+fn dw_chunk(
+    tr: &[&[[i8; 16]]; 9],
+    i: usize,
+    wg: &[[m256i; 2]; 5],
+    rg: &[RqV; 2],
+) -> (m256i, m256i) {
+    let mut a0 = rg[0].fb;
+    let mut a1 = rg[1].fb;
+    for t in 0..5 {
+        let xa = m128i::from(tr[2 * t][i]);
+        let xb = if t < 4 {
+            m128i::from(tr[2 * t + 1][i])
+        } else {
+            zeroed_m128i()
+        };
+        let lo = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(xa, xb));
+        let hi = convert_to_i16_m256i_from_i8_m128i(unpack_high_i8_m128i(xa, xb));
+        a0 = add_i32_m256i(a0, mul_i16_horizontal_add_m256i(lo, wg[t][0]));
+        a1 = add_i32_m256i(a1, mul_i16_horizontal_add_m256i(hi, wg[t][1]));
+    }
+    (rq(a0, &rg[0]), rq(a1, &rg[1]))
+}
+
+/// Stages one input row (`None`: outside the tensor, all zero point) for [`depthwise3x3`]:
+/// stride 1, `a` = the row padded by one pixel of `zp` on each side; stride 2, `a` = the padded
+/// row's even pixels, `b` its odd pixels. Bytes past the row keep `zp` (set at creation).
+fn stage(
+    a: &mut [i8; MAX_ROW_BYTES + SLACK],
+    b: &mut [i8; MAX_ROW_BYTES + SLACK],
+    line: Option<&[i8]>,
+    w: usize,
+    c: usize,
+    st: usize,
+    zp: i8,
+) {
+    let Some(line) = line else {
+        a[..(w + 2) * c].fill(zp);
+        b[..(w + 2) * c].fill(zp);
+        return;
+    };
+    if st == 1 {
+        a[..c].fill(zp);
+        a[c..(w + 1) * c].copy_from_slice(line);
+        a[(w + 1) * c..(w + 2) * c].fill(zp);
+        return;
+    }
+    // Padded pixel 0 is the pad, pixel 1 + i is the input's pixel i: a = [pad, odd inputs],
+    // b = [even inputs], each followed by a pad pixel.
+    a[..c].fill(zp);
+    let ne = w.div_ceil(2); // even input pixels 0, 2, …
+    let no = w / 2; // odd input pixels 1, 3, …
+    if c == 4 {
+        let (px, _) = line.as_chunks::<4>();
+        for (j, d) in a[4..4 + 4 * no]
+            .as_chunks_mut::<4>()
+            .0
+            .iter_mut()
+            .enumerate()
+        {
+            *d = px[2 * j + 1];
+        }
+        for (j, d) in b[..4 * ne].as_chunks_mut::<4>().0.iter_mut().enumerate() {
+            *d = px[2 * j];
+        }
+    } else if c.is_multiple_of(16) {
+        // Whole 16-byte pieces (fixed-size moves, not a `memcpy` call per pixel).
+        let (src16, _) = line.as_chunks::<16>();
+        let k = c / 16;
+        let (da, _) = a[c..c + no * c].as_chunks_mut::<16>();
+        for (j, d) in da.iter_mut().enumerate() {
+            let (px, part) = (j / k, j % k);
+            *d = src16[(2 * px + 1) * k + part];
+        }
+        let (db, _) = b[..ne * c].as_chunks_mut::<16>();
+        for (j, d) in db.iter_mut().enumerate() {
+            let (px, part) = (j / k, j % k);
+            *d = src16[2 * px * k + part];
+        }
+    } else {
+        for j in 0..no {
+            a[(1 + j) * c..(2 + j) * c].copy_from_slice(&line[(2 * j + 1) * c..(2 * j + 2) * c]);
+        }
+        for j in 0..ne {
+            b[j * c..(j + 1) * c].copy_from_slice(&line[2 * j * c..(2 * j + 1) * c]);
+        }
+    }
+    a[(1 + no) * c..(2 + no) * c].fill(zp);
+    b[ne * c..(ne + 1) * c].fill(zp);
+}
+
+// ------------------------------------------------------------------------------------------
+// Stem.
+
+/// [`ops::conv3x3`] of the one-channel `u8` image to four channels with AVX2 (see the module
+/// docs); `None` for other layers.
+pub fn conv3x3_image(
+    src: &[u8],
+    row_stride: usize,
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Option<Result<Shape, KernelError>> {
+    let os = match ok(ops::check_3x3(
+        src,
+        row_stride,
+        s,
+        out,
+        cout,
+        9 * cout,
+        layer,
+    )) {
+        Ok(os) => os,
+        Err(e) => return e,
+    };
+    if s.c != 1 || cout != 4 || layer.in_zp != 0 || os.w > MAX_STEM_ROW || !all_hi(layer, 4) {
+        return None;
+    }
+    let st = layer.stride;
+    let ow = os.w;
+    let zero_fb = |c: usize| layer.channels.get(c).0;
+    let rqs: [RqV; 4] = core::array::from_fn(|c| rq_lanes(layer, &zero_fb, |_| c));
+    // wv[c][k], every lane: (w[c][2k], w[c][2k + 1]) (tap 9 is zero).
+    let wv: [[m256i; 5]; 4] = core::array::from_fn(|c| {
+        core::array::from_fn(|k| {
+            let wt = |t: usize| {
+                if t < 9 {
+                    i32::from(layer.weights[c * 9 + t] as i8)
+                } else {
+                    0
+                }
+            };
+            set_splat_i32_m256i(pair(wt(2 * k), wt(2 * k + 1)))
+        })
+    });
+    let out_q = Out::new(layer);
+    // Pixel-major transpose of the 4 × 4 channel-major bytes in each 128-bit half.
+    let tr = m256i::from([
+        0i8, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15, 0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10,
+        14, 3, 7, 11, 15,
+    ]);
+    // taps[3·ky + kx][ox] = image[oy·st + ky − 1][ox·st + kx − 1], 0 outside; a tenth zero row.
+    let mut taps = [[0u8; MAX_STEM_ROW + SLACK]; 10];
+    for oy in 0..os.h {
+        for ky in 0..3 {
+            let iy = (oy * st + ky) as isize - 1;
+            let [t0, t1, t2] = &mut taps[3 * ky..3 * ky + 3] else {
+                return None;
+            };
+            if iy < 0 || iy >= s.h as isize {
+                t0[..ow].fill(0);
+                t1[..ow].fill(0);
+                t2[..ow].fill(0);
+                continue;
+            }
+            let line = &src[iy as usize * row_stride..iy as usize * row_stride + s.w];
+            split_row(line, st, ow, t0, t1, t2);
+        }
+        let orow = &mut out[oy * ow * 4..(oy + 1) * ow * 4];
+        let mut j0 = 0;
+        while j0 < ow {
+            // Pairs of taps for pixels j0 .. j0 + 16, low and high eight.
+            let mut lo = [zeroed_m256i(); 5];
+            let mut hi = [zeroed_m256i(); 5];
+            for k in 0..5 {
+                let a = ld128u(&taps[2 * k], j0);
+                let b = ld128u(&taps[2 * k + 1], j0);
+                lo[k] = convert_to_i16_m256i_from_u8_m128i(unpack_low_i8_m128i(a, b));
+                hi[k] = convert_to_i16_m256i_from_u8_m128i(unpack_high_i8_m128i(a, b));
+            }
+            for (half, px) in [lo, hi].iter().enumerate() {
+                let start = j0 + 8 * half;
+                if start >= ow {
+                    break;
+                }
+                let q: [m256i; 4] = core::array::from_fn(|c| {
+                    let mut a = rqs[c].fb;
+                    for k in 0..5 {
+                        a = add_i32_m256i(a, mul_i16_horizontal_add_m256i(px[k], wv[c][k]));
+                    }
+                    rq(a, &rqs[c])
+                });
+                // Channel-major bytes (c0 p0‥3, c1 p0‥3, … | c0 p4‥7, …), then pixel-major.
+                let ab = add_saturating_i16_m256i(pack_i32_to_i16_m256i(q[0], q[1]), out_q.zp);
+                let cd = add_saturating_i16_m256i(pack_i32_to_i16_m256i(q[2], q[3]), out_q.zp);
+                let x = pack_i16_to_i8_m256i(ab, cd);
+                let x = min_i8_m256i(max_i8_m256i(x, out_q.lo), out_q.hi);
+                let x = shuffle_av_i8z_half_m256i(x, tr);
+                store(orow, start * 4, (ow - start).min(8) * 4, x);
+            }
+            j0 += 16;
+        }
+    }
+    Some(Ok(os))
+}
+
+/// The three tap rows of one image row: `tk[ox] = row[ox·st + k − 1]`, 0 outside.
+fn split_row(row: &[u8], st: usize, ow: usize, t0: &mut [u8], t1: &mut [u8], t2: &mut [u8]) {
+    let w = row.len();
+    if st == 1 {
+        t1[..w].copy_from_slice(row);
+        t0[0] = 0;
+        t0[1..w].copy_from_slice(&row[..w - 1]);
+        t2[..w - 1].copy_from_slice(&row[1..]);
+        t2[w - 1] = 0;
+        return;
+    }
+    let half = w / 2;
+    let (pairs, _) = row.as_chunks::<2>();
+    for (j, p) in pairs.iter().enumerate().take(ow) {
+        t1[j] = p[0];
+        t2[j] = p[1];
+    }
+    if w % 2 == 1 {
+        t1[half] = row[w - 1];
+        t2[half] = 0;
+    }
+    t0[0] = 0;
+    t0[1..ow].copy_from_slice(&t2[..ow - 1]);
+}
+
+// ------------------------------------------------------------------------------------------
+// Residual add.
+
+/// [`ops::AddQuant`] on eight lanes. Each input's rescale `requantize((x − z)·2²⁰, m)` is
+/// computed as `((|x − z|·mant >> (s − 20)) + 1) >> 1` with its sign, exact because `s ≥ 30`
+/// (every `M ≤ 1/2`, as an exporter's `s / (2 s_max)` is) keeps it below `2²⁹`: no clamp and no
+/// saturation in the sum; the output multiplier must be below 1/4.
+struct AddV {
+    za: m256i,
+    zb: m256i,
+    ma: m256i,
+    mb: m256i,
+    sa: m128i,
+    sb: m128i,
+    rq: RqV,
+    out: Out,
+}
+
+impl AddV {
+    fn new(q: &ops::AddQuant) -> Option<Self> {
+        let (sa, sb, so) = (s_of(q.a_mult), s_of(q.b_mult), s_of(q.out_mult));
+        if sa < 30 || sb < 30 || so < 32 {
+            return None;
+        }
+        let m = q.out_mult.mantissa;
+        Some(Self {
+            za: set_splat_i32_m256i(i32::from(q.a_zp)),
+            zb: set_splat_i32_m256i(i32::from(q.b_zp)),
+            ma: set_splat_i32_m256i(q.a_mult.mantissa),
+            mb: set_splat_i32_m256i(q.b_mult.mantissa),
+            sa: m128i::from([i64::from(sa - 20), 0]),
+            sb: m128i::from([i64::from(sb - 20), 0]),
+            rq: RqV {
+                fb: zeroed_m256i(),
+                mant: set_splat_i32_m256i(m),
+                mant_sw: set_splat_i32_m256i(m),
+                sh: set_splat_i32_m256i(so - 32),
+            },
+            out: Out {
+                zp: set_splat_i16_m256i(i16::from(q.out.zero_point)),
+                lo: set_splat_i8_m256i(q.out.lo),
+                hi: set_splat_i8_m256i(q.out.hi),
+            },
+        })
+    }
+
+    /// `requantize((x − z)·2²⁰, m)` of eight int8 values (the low eight bytes of `x`).
+    #[inline(always)]
+    fn rescale(x: m128i, z: m256i, mant: m256i, s: m128i) -> m256i {
+        let d = sub_i32_m256i(convert_to_i32_m256i_from_lower8_i8_m128i(x), z);
+        let ad = abs_i32_m256i(d);
+        let one = set_splat_i64_m256i(1);
+        let qe = mul_u64_low_bits_m256i(ad, mant);
+        let qo = mul_u64_low_bits_m256i(shr_imm_u64_m256i::<32>(ad), mant);
+        let qe = shr_imm_u64_m256i::<1>(add_i64_m256i(shr_all_u64_m256i(qe, s), one));
+        let qo = shr_imm_u64_m256i::<1>(add_i64_m256i(shr_all_u64_m256i(qo, s), one));
+        let q = blend_imm_i32_m256i::<0b1010_1010>(qe, shl_imm_u64_m256i::<32>(qo));
+        sign_apply_i32_m256i(q, d)
+    }
+
+    /// Sixteen outputs from sixteen bytes of each input.
+    #[inline(always)]
+    fn sum8(&self, x: m128i, y: m128i) -> m256i {
+        let s = add_i32_m256i(
+            Self::rescale(x, self.za, self.ma, self.sa),
+            Self::rescale(y, self.zb, self.mb, self.sb),
+        );
+        rq(s, &self.rq)
+    }
+
+    /// 32 outputs of `x[..32] + y[..32]`.
+    #[inline(always)]
+    fn add32(&self, x: &[i8], y: &[i8]) -> m256i {
+        let (x0, x1) = (ld128(x, 0), ld128(x, 16));
+        let (y0, y1) = (ld128(y, 0), ld128(y, 16));
+        let h = |v: m128i| byte_shr_imm_u128_m128i::<8>(v);
+        self.out.pack4(
+            self.sum8(x0, y0),
+            self.sum8(h(x0), h(y0)),
+            self.sum8(x1, y1),
+            self.sum8(h(x1), h(y1)),
+        )
+    }
+}
+
+/// [`ops::add`] with AVX2; `None` when the multipliers are outside [`AddV`]'s range.
+pub fn add(
+    a: &[i8],
+    b: &[i8],
+    out: &mut [i8],
+    q: &ops::AddQuant,
+) -> Option<Result<(), KernelError>> {
+    if a.len() != b.len() || a.len() != out.len() {
+        return Some(Err(KernelError));
+    }
+    let k = AddV::new(q)?;
+    let n = a.len();
+    let mut i = 0;
+    while i + 32 <= n {
+        store(out, i, 32, k.add32(&a[i..], &b[i..]));
+        i += 32;
+    }
+    if i < n {
+        let (mut ta, mut tb) = ([0i8; 32], [0i8; 32]);
+        ta[..n - i].copy_from_slice(&a[i..]);
+        tb[..n - i].copy_from_slice(&b[i..]);
+        store(out, i, n - i, k.add32(&ta, &tb));
+    }
+    Some(Ok(()))
+}
+
+/// [`ops::add_in_place`] with AVX2; `None` as [`add`].
+pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Option<Result<(), KernelError>> {
+    if a.len() != b.len() {
+        return Some(Err(KernelError));
+    }
+    let k = AddV::new(q)?;
+    let n = a.len();
+    let mut i = 0;
+    while i + 32 <= n {
+        let v = k.add32(&a[i..], &b[i..]);
+        store(a, i, 32, v);
+        i += 32;
+    }
+    if i < n {
+        let (mut ta, mut tb) = ([0i8; 32], [0i8; 32]);
+        ta[..n - i].copy_from_slice(&a[i..]);
+        tb[..n - i].copy_from_slice(&b[i..]);
+        let v = k.add32(&ta, &tb);
+        store(a, i, n - i, v);
+    }
+    Some(Ok(()))
+}
+
+// ------------------------------------------------------------------------------------------
+// 3×3 convolution of an int8 tensor to a few channels (the decoder's 8 → 1 head).
+
+/// Most output channels [`conv3x3`] takes (each is a dot product over the 3 × 3 patch).
+pub const MAX_CONV_OUT: usize = 8;
+const MAX_SEG_CHUNKS: usize = (3 * MAX_CHANNELS).div_ceil(16);
+
+/// [`ops::conv3x3`] of an int8 tensor at stride 1 to at most [`MAX_CONV_OUT`] channels with
+/// AVX2: per output pixel and channel, the patch is three contiguous `3·cin`-byte segments of
+/// the staged padded rows (zero point in the pad, folded into the bias), sign-extended sixteen
+/// at a time against zero-padded weights, summed across lanes, requantised. `None` for other
+/// layers.
+pub fn conv3x3(
+    src: &[i8],
+    row_stride: usize,
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Option<Result<Shape, KernelError>> {
+    let cin = s.c;
+    let os = match ok(cout
+        .checked_mul(9 * cin)
+        .ok_or(KernelError)
+        .and_then(|wl| ops::check_3x3(src, row_stride, s, out, cout, wl, layer)))
+    {
+        Ok(os) => os,
+        Err(e) => return e,
+    };
+    if layer.stride != 1
+        || cin > MAX_CHANNELS
+        || cout > MAX_CONV_OUT
+        || (s.w + 2) * cin > MAX_ROW_BYTES
+        || !all_hi(layer, cout)
+    {
+        return None;
+    }
+    let w = layer.weights;
+    let zp = layer.in_zp;
+    let seg = 3 * cin;
+    let nc = seg.div_ceil(16);
+    // wv[co][ky][k]: weights of bytes 16k .. 16k + 16 of row ky's segment, zero past its end.
+    let mut wv = [[[zeroed_m256i(); MAX_SEG_CHUNKS]; 3]; MAX_CONV_OUT];
+    for co in 0..cout {
+        let wc = &w[co * 9 * cin..(co + 1) * 9 * cin];
+        for (ky, wk) in wv[co].iter_mut().enumerate() {
+            for (k, v) in wk[..nc].iter_mut().enumerate() {
+                let lanes: [i16; 16] = core::array::from_fn(|l| {
+                    let i = 16 * k + l;
+                    if i < seg {
+                        i16::from(wc[ky * seg + i] as i8)
+                    } else {
+                        0
+                    }
+                });
+                *v = m256i::from(lanes);
+            }
+        }
+    }
+    let fb = |co: usize| {
+        let wc = &w[co * 9 * cin..(co + 1) * 9 * cin];
+        let ws = wc.iter().fold(0i32, |t, &v| t.wrapping_add(w8(v)));
+        layer.channels.get(co).0.wrapping_sub(zp.wrapping_mul(ws))
+    };
+    let rqs: [RqV; MAX_CONV_OUT] =
+        core::array::from_fn(|co| rq_lanes(layer, &|_| fb(co.min(cout - 1)), |_| co.min(cout - 1)));
+    let out_q = Out::new(layer);
+    let zp8 = zp as i8;
+    let mut rows = Rows {
+        a: [[zp8; MAX_ROW_BYTES + SLACK]; 3],
+        b: [[zp8; MAX_ROW_BYTES + SLACK]; 3],
+        tag: [isize::MIN; 3],
+    };
+    let row = s.w * cin;
+    for oy in 0..os.h {
+        for ky in 0..3 {
+            let iy = (oy + ky) as isize - 1;
+            let r = (iy + 1) as usize % 3;
+            if rows.tag[r] != iy {
+                rows.tag[r] = iy;
+                let line = (iy >= 0 && (iy as usize) < s.h)
+                    .then(|| &src[iy as usize * row_stride..iy as usize * row_stride + row]);
+                stage(&mut rows.a[r], &mut rows.b[r], line, s.w, cin, 1, zp8);
+            }
+        }
+        let rs: [&[i8]; 3] = core::array::from_fn(|ky| &rows.a[(oy + ky) % 3][..]);
+        let orow = &mut out[oy * os.w * cout..(oy + 1) * os.w * cout];
+        for (co, (wc, rc)) in wv.iter().zip(&rqs).take(cout).enumerate() {
+            // Eight output pixels at a time (the last group repeats its last pixel), each a
+            // dot product over its patch, reduced across lanes into one vector.
+            let mut ox0 = 0;
+            while ox0 < os.w {
+                let accs: [m256i; 8] = core::array::from_fn(|l| {
+                    let ox = (ox0 + l).min(os.w - 1);
+                    let mut acc = zeroed_m256i();
+                    for (r, wk) in rs.iter().zip(wc) {
+                        for (k, &wv) in wk[..nc].iter().enumerate() {
+                            let x = convert_to_i16_m256i_from_i8_m128i(ld128(r, ox * cin + 16 * k));
+                            acc = add_i32_m256i(acc, mul_i16_horizontal_add_m256i(x, wv));
+                        }
+                    }
+                    acc
+                });
+                let q = rq(add_i32_m256i(hsum8(&accs), rc.fb), rc);
+                let v: [i8; 32] = out_q.pack4(q, q, q, q).into();
+                let n = (os.w - ox0).min(8);
+                if cout == 1 {
+                    orow[ox0..ox0 + n].copy_from_slice(&v[..n]);
+                } else {
+                    for (l, &b) in v[..n].iter().enumerate() {
+                        orow[(ox0 + l) * cout + co] = b;
+                    }
+                }
+                ox0 += 8;
+            }
+        }
+    }
+    Some(Ok(os))
+}
+
+/// Lane `l` of the result is the sum of the eight lanes of `a[l]`.
+#[inline(always)]
+fn hsum8(a: &[m256i; 8]) -> m256i {
+    let h01 = add_horizontal_i32_m256i(a[0], a[1]);
+    let h23 = add_horizontal_i32_m256i(a[2], a[3]);
+    let h45 = add_horizontal_i32_m256i(a[4], a[5]);
+    let h67 = add_horizontal_i32_m256i(a[6], a[7]);
+    // [a0 a1 a2 a3 | a0 a1 a2 a3] halves, and the same for a4‥a7.
+    let lo = add_horizontal_i32_m256i(h01, h23);
+    let hi = add_horizontal_i32_m256i(h45, h67);
+    add_i32_m256i(
+        permute2z_m256i::<0x20>(lo, hi),
+        permute2z_m256i::<0x31>(lo, hi),
+    )
+}
