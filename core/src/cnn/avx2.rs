@@ -42,13 +42,15 @@ const MAX_VECS: usize = MAX_CHANNELS / 8;
 const MAX_PW_VECS: usize = MAX_CHANNELS / 2 * MAX_VECS;
 
 /// Eight-lane requantisation parameters: folded bias, Q31 mantissa, the mantissa of the
-/// neighbouring lane (for the odd lanes' `vpmuludq`), and `s − 32`.
+/// neighbouring lane (for the odd lanes' `vpmuludq`), and the rounding as one shift:
+/// `((k >> sh) + 1) >> 1 = (k + 2^sh) >> (sh + 1)` with `sh = s − 32`.
 #[derive(Clone, Copy)]
 struct RqV {
     fb: m256i,
     mant: m256i,
     mant_sw: m256i,
-    sh: m256i,
+    rnd: m256i,
+    sh1: m256i,
 }
 
 fn s_of(m: Multiplier) -> i32 {
@@ -72,13 +74,14 @@ fn rq_lanes(layer: &Layer<'_>, fb: &impl Fn(usize) -> i32, ch: impl Fn(usize) ->
         b[l] = fb(c);
         m[l] = mc.mantissa;
         ms[l] = mn.mantissa;
-        s[l] = s_of(mc) - 32;
+        s[l] = s_of(mc) - 32 + 1;
     }
     RqV {
         fb: m256i::from(b),
         mant: m256i::from(m),
         mant_sw: m256i::from(ms),
-        sh: m256i::from(s),
+        rnd: m256i::from(s.map(|v| 1i32 << (v - 1))),
+        sh1: m256i::from(s),
     }
 }
 
@@ -90,8 +93,12 @@ fn rq(acc: m256i, r: &RqV) -> m256i {
     let po = mul_u64_low_bits_m256i(shr_imm_u64_m256i::<32>(ax), r.mant_sw);
     let hi = blend_imm_i32_m256i::<0b1010_1010>(shr_imm_u64_m256i::<32>(pe), po);
     // `sh ≤ 29`; the mask tells LLVM so, which drops the out-of-range select it would add.
-    let k = shr_each_u32_m256i(hi, bitand_m256i(r.sh, set_splat_i32_m256i(31)));
-    let q = shr_imm_u32_m256i::<1>(add_i32_m256i(k, set_splat_i32_m256i(1)));
+    // `hi < 2³⁰` and `2^sh ≤ 2²⁹`: no overflow. `sh + 1 ≤ 30`; the mask tells LLVM so, which
+    // drops the out-of-range select it would otherwise add around `vpsrlvd`.
+    let q = shr_each_u32_m256i(
+        add_i32_m256i(hi, r.rnd),
+        bitand_m256i(r.sh1, set_splat_i32_m256i(31)),
+    );
     sign_apply_i32_m256i(q, acc)
 }
 
@@ -204,7 +211,8 @@ pub fn pointwise(
         fb: zeroed_m256i(),
         mant: zeroed_m256i(),
         mant_sw: zeroed_m256i(),
-        sh: zeroed_m256i(),
+        rnd: zeroed_m256i(),
+        sh1: zeroed_m256i(),
     }; MAX_VECS];
     for (j, r) in rqs[..nb].iter_mut().enumerate() {
         *r = rq_lanes(layer, &fb, |l| 8 * j + l);
@@ -244,7 +252,7 @@ pub fn pointwise(
         b0 += match left {
             // Accumulators P·NB, plus NB weights (shared by the P pixels) and a broadcast,
             // within AVX2's sixteen registers (a spilling tile measured 1.5× slower).
-            6.. => g.run::<6, 1>(b0, out),
+            6.. => g.run::<3, 2>(b0, out),
             4 | 5 => g.run::<4, 2>(b0, out),
             3 => g.run::<3, 3>(b0, out),
             2 => g.run::<2, 4>(b0, out),
@@ -423,126 +431,158 @@ pub fn depthwise3x3(
         fb: zeroed_m256i(),
         mant: zeroed_m256i(),
         mant_sw: zeroed_m256i(),
-        sh: zeroed_m256i(),
+        rnd: zeroed_m256i(),
+        sh1: zeroed_m256i(),
     };
     let mut rqs = [[zero; 2]; MAX_CHANNELS / 16];
-    let mut wv = [[[zeroed_m256i(); 2]; 5]; MAX_CHANNELS / 16];
+    // wv[g][ky][j][h]: j = 0 pairs taps (ky, 0) and (ky, 1), j = 1 pairs (ky, 2) with zero.
+    let mut wv = [[[[zeroed_m256i(); 2]; 2]; 3]; MAX_CHANNELS / 16];
     for g in 0..sets {
         for h in 0..2 {
             let ch = |l: usize| (16 * g + 8 * h + l) % c;
             rqs[g][h] = rq_lanes(layer, &fb, ch);
-            for t in 0..5 {
-                let mut lanes = [0i32; 8];
-                for (l, v) in lanes.iter_mut().enumerate() {
-                    let a = w8(w[2 * t * c + ch(l)]);
-                    let b = if t < 4 {
-                        w8(w[(2 * t + 1) * c + ch(l)])
+            for ky in 0..3 {
+                let tw = |kx: usize, l: usize| w8(w[(3 * ky + kx) * c + ch(l)]);
+                wv[g][ky][0][h] = m256i::from(core::array::from_fn::<i32, 8, _>(|l| {
+                    pair(tw(0, l), tw(1, l))
+                }));
+                // Lane f + c holds (x0, x1)[f + c]: tap (ky, 2) is its x1 at stride 1 (the
+                // row shifted by two pixels), its x0 at stride 2 (the next even pixel).
+                wv[g][ky][1][h] = m256i::from(core::array::from_fn::<i32, 8, _>(|l| {
+                    if st == 1 {
+                        pair(0, tw(2, l))
                     } else {
-                        0
-                    };
-                    *v = pair(a, b);
-                }
-                wv[g][t][h] = m256i::from(lanes);
+                        pair(tw(2, l), 0)
+                    }
+                }));
             }
         }
     }
-    let out_q = Out::new(layer);
-    let zp8 = zp as i8;
-    let mut rows = Rows {
-        a: [[zp8; MAX_ROW_BYTES + SLACK]; 3],
-        b: [[zp8; MAX_ROW_BYTES + SLACK]; 3],
-        tag: [isize::MIN; 3],
+    let k = DwLayer {
+        c,
+        st,
+        sets,
+        zp8: zp as i8,
+        wv: &wv,
+        rqs: &rqs,
+        out: Out::new(layer),
     };
-    let flat = os.w * c;
-    let row = s.w * c;
-    for oy in 0..os.h {
-        for ky in 0..3 {
-            let iy = (oy * st + ky) as isize - 1;
-            let r = (iy + 1) as usize % 3;
-            if rows.tag[r] != iy {
-                rows.tag[r] = iy;
-                let line = (iy >= 0 && (iy as usize) < s.h)
-                    .then(|| &src[iy as usize * row..(iy as usize + 1) * row]);
-                stage(&mut rows.a[r], &mut rows.b[r], line, s.w, c, st, zp8);
-            }
-        }
-        let r = |ky: usize| (oy * st + ky) % 3;
-        // Tap t = 3·ky + kx of flattened output lane f is byte f of tap row t; as 16-byte
-        // chunks, all cut to the same length so the loop below indexes without checks.
-        let nch = flat.div_ceil(16);
-        let tap_row = |t: usize| -> &[[i8; 16]] {
-            let (ky, kx) = (t / 3, t % 3);
-            let ri = r(ky);
-            let (buf, off) = match (st, kx) {
-                (1, _) => (&rows.a[ri], kx * c),
-                (_, 0) => (&rows.a[ri], 0),
-                (_, 1) => (&rows.b[ri], 0),
-                _ => (&rows.a[ri], c),
-            };
-            let (ch, _) = buf[off..].as_chunks::<16>();
-            ch.get(..nch).unwrap_or(&[])
-        };
-        let tr: [&[[i8; 16]]; 9] = core::array::from_fn(tap_row);
-        let n = tr.iter().map(|t| t.len()).min().unwrap_or(0);
-        let tr: [&[[i8; 16]]; 9] = core::array::from_fn(|t| &tr[t][..n]);
-        let orow = &mut out[oy * flat..(oy + 1) * flat];
-        // Two 16-lane chunks per pass: one pack and one 32-byte store.
-        // The chunk's weight set (chunks cycle through the `sets` of a period).
-        let (mut i, mut g) = (0, 0);
-        while i < n {
-            let g1 = if g + 1 == sets { 0 } else { g + 1 };
-            let (q0, q1) = dw_chunk(&tr, i, &wv[g], &rqs[g]);
-            let (q2, q3) = if i + 1 < n {
-                dw_chunk(&tr, i + 1, &wv[g1], &rqs[g1])
-            } else {
-                (q0, q1)
-            };
-            g = if g1 + 1 == sets { 0 } else { g1 + 1 };
-            let f0 = 16 * i;
-            store(orow, f0, (flat - f0).min(32), out_q.pack4(q0, q1, q2, q3));
-            i += 2;
-        }
+    // Stack buffers sized to the row (each call zero-fills its own).
+    let need = (s.w + 2) * c + SLACK;
+    if need <= 2048 + SLACK {
+        k.run::<{ 2048 + SLACK }>(src, s, os, out);
+    } else if need <= 4096 + SLACK {
+        k.run::<{ 4096 + SLACK }>(src, s, os, out);
+    } else {
+        k.run::<{ MAX_ROW_BYTES + SLACK }>(src, s, os, out);
     }
     Some(Ok(os))
 }
 
-/// One 16-lane chunk `i` of a depthwise output row: nine taps as four pairs and a single.
+/// A depthwise layer's prepared weights and requantisation, run over rows staged in
+/// `N`-byte buffers.
+struct DwLayer<'a> {
+    c: usize,
+    st: usize,
+    sets: usize,
+    zp8: i8,
+    wv: &'a [[[[m256i; 2]; 2]; 3]; MAX_CHANNELS / 16],
+    rqs: &'a [[RqV; 2]; MAX_CHANNELS / 16],
+    out: Out,
+}
+
+impl DwLayer<'_> {
+    fn run<const N: usize>(&self, src: &[i8], s: Shape, os: Shape, out: &mut [i8]) {
+        let (c, st, sets, zp8) = (self.c, self.st, self.sets, self.zp8);
+        let (wv, rqs, out_q) = (self.wv, self.rqs, &self.out);
+        let mut ta = [zp8; N];
+        let mut tb = [zp8; N];
+        // Staged rows as sign-extended tap pairs, in a ring indexed by (iy + 1) mod 3: lane f of a
+        // row holds (x0[f], x1[f]) with, stride 1, x0 the row padded by one pixel of zero point
+        // and x1 = x0 shifted by one pixel; stride 2, x0 / x1 the padded row's even / odd pixels.
+        // Taps (ky, 0), (ky, 1) of output lane f are lane f of row ky; tap (ky, 2) is lane f + c.
+        let mut hp = [[0i32; N]; 3];
+        let mut tag = [isize::MIN; 3];
+        let flat = os.w * c;
+        let row = s.w * c;
+        let nch = flat.div_ceil(16);
+        let lanes = (16 * nch + c).div_ceil(16) * 16;
+        for oy in 0..os.h {
+            for ky in 0..3 {
+                let iy = (oy * st + ky) as isize - 1;
+                let r = (iy + 1) as usize % 3;
+                if tag[r] != iy {
+                    tag[r] = iy;
+                    let line = (iy >= 0 && (iy as usize) < s.h)
+                        .then(|| &src[iy as usize * row..(iy as usize + 1) * row]);
+                    stage(&mut ta, &mut tb, line, s.w, c, st, zp8);
+                    let x1 = if st == 1 { &ta[c..] } else { &tb[..] };
+                    let (x0, _) = ta.as_chunks::<16>();
+                    let (x1, _) = x1.as_chunks::<16>();
+                    let (dst, _) = hp[r][..lanes].as_chunks_mut::<8>();
+                    for (d, (a, b)) in dst.chunks_exact_mut(2).zip(x0.iter().zip(x1)) {
+                        let (a, b) = (m128i::from(*a), m128i::from(*b));
+                        d[0] = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(a, b)).into();
+                        d[1] =
+                            convert_to_i16_m256i_from_i8_m128i(unpack_high_i8_m128i(a, b)).into();
+                    }
+                }
+            }
+            // Per ky the pair rows at lane 0 and lane c, as 8-lane chunks cut to one length.
+            let pr: [&[[i32; 8]]; 6] = core::array::from_fn(|t| {
+                let rr = &hp[(oy * st + t / 2) % 3];
+                let off = if t % 2 == 0 { 0 } else { c };
+                let (ch, _) = rr[off..].as_chunks::<8>();
+                ch.get(..2 * nch).unwrap_or(&[])
+            });
+            let n = pr.iter().map(|t| t.len() / 2).min().unwrap_or(0);
+            let pr: [&[[i32; 8]]; 6] = core::array::from_fn(|t| &pr[t][..2 * n]);
+            let orow = &mut out[oy * flat..(oy + 1) * flat];
+            // Two 16-lane chunks per pass: one pack and one 32-byte store.
+            // The chunk's weight set (chunks cycle through the `sets` of a period).
+            let (mut i, mut g) = (0, 0);
+            while i < n {
+                let g1 = if g + 1 == sets { 0 } else { g + 1 };
+                let (q0, q1) = dw_chunk(&pr, i, &wv[g], &rqs[g]);
+                let (q2, q3) = if i + 1 < n {
+                    dw_chunk(&pr, i + 1, &wv[g1], &rqs[g1])
+                } else {
+                    (q0, q1)
+                };
+                g = if g1 + 1 == sets { 0 } else { g1 + 1 };
+                let f0 = 16 * i;
+                store(orow, f0, (flat - f0).min(32), out_q.pack4(q0, q1, q2, q3));
+                i += 2;
+            }
+        }
+    }
+}
+
+/// One 16-lane chunk `i` of a depthwise output row: per kernel row, the pair (kx 0, 1) and the
+/// tap kx 2 with a zero weight beside it, each one `vpmaddwd` per eight lanes.
 #[inline(always)]
 fn dw_chunk(
-    tr: &[&[[i8; 16]]; 9],
+    pr: &[&[[i32; 8]]; 6],
     i: usize,
-    wg: &[[m256i; 2]; 5],
+    wg: &[[[m256i; 2]; 2]; 3],
     rg: &[RqV; 2],
 ) -> (m256i, m256i) {
-    let mut a0 = rg[0].fb;
-    let mut a1 = rg[1].fb;
-    for t in 0..5 {
-        let xa = m128i::from(tr[2 * t][i]);
-        let xb = if t < 4 {
-            m128i::from(tr[2 * t + 1][i])
-        } else {
-            zeroed_m128i()
-        };
-        let lo = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(xa, xb));
-        let hi = convert_to_i16_m256i_from_i8_m128i(unpack_high_i8_m128i(xa, xb));
-        a0 = add_i32_m256i(a0, mul_i16_horizontal_add_m256i(lo, wg[t][0]));
-        a1 = add_i32_m256i(a1, mul_i16_horizontal_add_m256i(hi, wg[t][1]));
+    let mut a = [rg[0].fb, rg[1].fb];
+    for (h, acc) in a.iter_mut().enumerate() {
+        for ky in 0..3 {
+            let x0 = m256i::from(pr[2 * ky][2 * i + h]);
+            let x1 = m256i::from(pr[2 * ky + 1][2 * i + h]);
+            *acc = add_i32_m256i(*acc, mul_i16_horizontal_add_m256i(x0, wg[ky][0][h]));
+            *acc = add_i32_m256i(*acc, mul_i16_horizontal_add_m256i(x1, wg[ky][1][h]));
+        }
     }
-    (rq(a0, &rg[0]), rq(a1, &rg[1]))
+    (rq(a[0], &rg[0]), rq(a[1], &rg[1]))
 }
 
 /// Stages one input row (`None`: outside the tensor, all zero point) for [`depthwise3x3`]:
 /// stride 1, `a` = the row padded by one pixel of `zp` on each side; stride 2, `a` = the padded
 /// row's even pixels, `b` its odd pixels. Bytes past the row keep `zp` (set at creation).
-fn stage(
-    a: &mut [i8; MAX_ROW_BYTES + SLACK],
-    b: &mut [i8; MAX_ROW_BYTES + SLACK],
-    line: Option<&[i8]>,
-    w: usize,
-    c: usize,
-    st: usize,
-    zp: i8,
-) {
+fn stage(a: &mut [i8], b: &mut [i8], line: Option<&[i8]>, w: usize, c: usize, st: usize, zp: i8) {
     let Some(line) = line else {
         a[..(w + 2) * c].fill(zp);
         b[..(w + 2) * c].fill(zp);
@@ -649,23 +689,37 @@ pub fn conv3x3_image(
         0i8, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15, 0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10,
         14, 3, 7, 11, 15,
     ]);
-    // taps[3·ky + kx][ox] = image[oy·st + ky − 1][ox·st + kx − 1], 0 outside; a tenth zero row.
-    let mut taps = [[0u8; MAX_STEM_ROW + SLACK]; 10];
+    // Staged image rows in a ring indexed by (iy + 1) mod 3, zero (the image's zero point) in
+    // the pad: stride 1, `a` = [0, row, 0]; stride 2, `a` = [0, odd pixels], `b` = even pixels.
+    let mut ra = [[0u8; MAX_STEM_ROW * 2 + SLACK]; 3];
+    let mut rb = [[0u8; MAX_STEM_ROW + SLACK]; 3];
+    let mut tag = [isize::MIN; 3];
+    let zero = [0u8; 16 + SLACK];
     for oy in 0..os.h {
         for ky in 0..3 {
             let iy = (oy * st + ky) as isize - 1;
-            let [t0, t1, t2] = &mut taps[3 * ky..3 * ky + 3] else {
-                return None;
-            };
-            if iy < 0 || iy >= s.h as isize {
-                t0[..ow].fill(0);
-                t1[..ow].fill(0);
-                t2[..ow].fill(0);
-                continue;
+            let r = (iy + 1) as usize % 3;
+            if tag[r] != iy {
+                tag[r] = iy;
+                let line = (iy >= 0 && (iy as usize) < s.h)
+                    .then(|| &src[iy as usize * row_stride..iy as usize * row_stride + s.w]);
+                stage_image(&mut ra[r], &mut rb[r], line, st);
             }
-            let line = &src[iy as usize * row_stride..iy as usize * row_stride + s.w];
-            split_row(line, st, ow, t0, t1, t2);
         }
+        // Tap t = 3·ky + kx of output pixel j is byte j of `taps[t]`; a tenth, zero tap.
+        let taps: [&[u8]; 10] = core::array::from_fn(|t| {
+            if t == 9 {
+                return &zero[..];
+            }
+            let (ky, kx) = (t / 3, t % 3);
+            let r = (oy * st + ky) % 3;
+            match (st, kx) {
+                (1, _) => &ra[r][kx..],
+                (_, 0) => &ra[r][..],
+                (_, 1) => &rb[r][..],
+                _ => &ra[r][1..],
+            }
+        });
         let orow = &mut out[oy * ow * 4..(oy + 1) * ow * 4];
         let mut j0 = 0;
         while j0 < ow {
@@ -673,8 +727,8 @@ pub fn conv3x3_image(
             let mut lo = [zeroed_m256i(); 5];
             let mut hi = [zeroed_m256i(); 5];
             for k in 0..5 {
-                let a = ld128u(&taps[2 * k], j0);
-                let b = ld128u(&taps[2 * k + 1], j0);
+                let a = ld128u(taps[2 * k], j0);
+                let b = ld128u(taps[2 * k + 1], if k == 4 { 0 } else { j0 });
                 lo[k] = convert_to_i16_m256i_from_u8_m128i(unpack_low_i8_m128i(a, b));
                 hi[k] = convert_to_i16_m256i_from_u8_m128i(unpack_high_i8_m128i(a, b));
             }
@@ -704,29 +758,53 @@ pub fn conv3x3_image(
     Some(Ok(os))
 }
 
-/// The three tap rows of one image row: `tk[ox] = row[ox·st + k − 1]`, 0 outside.
-fn split_row(row: &[u8], st: usize, ow: usize, t0: &mut [u8], t1: &mut [u8], t2: &mut [u8]) {
-    let w = row.len();
+/// Stages one image row (`None`: outside the image) for [`conv3x3_image`]: stride 1, `a` =
+/// `[0, row, 0]`; stride 2, `a` = `[0, odd pixels, 0]`, `b` = `[even pixels, 0]` (the
+/// padded row's even and odd columns), deinterleaved 32 pixels at a time.
+fn stage_image(
+    a: &mut [u8; MAX_STEM_ROW * 2 + SLACK],
+    b: &mut [u8; MAX_STEM_ROW + SLACK],
+    line: Option<&[u8]>,
+    st: usize,
+) {
+    let Some(line) = line else {
+        a.fill(0);
+        b.fill(0);
+        return;
+    };
+    let w = line.len();
     if st == 1 {
-        t1[..w].copy_from_slice(row);
-        t0[0] = 0;
-        t0[1..w].copy_from_slice(&row[..w - 1]);
-        t2[..w - 1].copy_from_slice(&row[1..]);
-        t2[w - 1] = 0;
+        a[0] = 0;
+        a[1..w + 1].copy_from_slice(line);
+        a[w + 1] = 0;
         return;
     }
-    let half = w / 2;
-    let (pairs, _) = row.as_chunks::<2>();
-    for (j, p) in pairs.iter().enumerate().take(ow) {
-        t1[j] = p[0];
-        t2[j] = p[1];
+    // Even bytes to the low 8 of each 128-bit half, odd to the high 8; then the halves' quads
+    // reordered so the 16 even bytes are the low half and the 16 odd the high half.
+    let split = m256i::from([
+        0i8, 2, 4, 6, 8, 10, 12, 14, 1, 3, 5, 7, 9, 11, 13, 15, 0, 2, 4, 6, 8, 10, 12, 14, 1, 3, 5,
+        7, 9, 11, 13, 15,
+    ]);
+    let (chunks, rest) = line.as_chunks::<32>();
+    for (k, c) in chunks.iter().enumerate() {
+        let v = shuffle_av_i8z_half_m256i(m256i::from(*c), split);
+        let v: [u8; 32] = shuffle_ai_i64_all_m256i::<0b11_01_10_00>(v).into();
+        b[16 * k..16 * k + 16].copy_from_slice(&v[..16]);
+        a[1 + 16 * k..17 + 16 * k].copy_from_slice(&v[16..]);
     }
-    if w % 2 == 1 {
-        t1[half] = row[w - 1];
-        t2[half] = 0;
+    let done = chunks.len() * 16;
+    let (pairs, odd) = rest.as_chunks::<2>();
+    for (j, p) in pairs.iter().enumerate() {
+        b[done + j] = p[0];
+        a[1 + done + j] = p[1];
     }
-    t0[0] = 0;
-    t0[1..ow].copy_from_slice(&t2[..ow - 1]);
+    let (ne, no) = (w.div_ceil(2), w / 2);
+    if let [v] = odd {
+        b[ne - 1] = *v;
+    }
+    a[0] = 0;
+    a[1 + no] = 0;
+    b[ne] = 0;
 }
 
 // ------------------------------------------------------------------------------------------
@@ -741,6 +819,10 @@ struct AddV {
     zb: m256i,
     ma: m256i,
     mb: m256i,
+    /// `2^(s − 20)`, the rounding term of each rescale.
+    ra: m256i,
+    rb: m256i,
+    /// `s − 20 + 1`.
     sa: m128i,
     sb: m128i,
     rq: RqV,
@@ -759,13 +841,16 @@ impl AddV {
             zb: set_splat_i32_m256i(i32::from(q.b_zp)),
             ma: set_splat_i32_m256i(q.a_mult.mantissa),
             mb: set_splat_i32_m256i(q.b_mult.mantissa),
-            sa: m128i::from([i64::from(sa - 20), 0]),
-            sb: m128i::from([i64::from(sb - 20), 0]),
+            ra: set_splat_i64_m256i(1 << (sa - 20)),
+            rb: set_splat_i64_m256i(1 << (sb - 20)),
+            sa: m128i::from([i64::from(sa - 20 + 1), 0]),
+            sb: m128i::from([i64::from(sb - 20 + 1), 0]),
             rq: RqV {
                 fb: zeroed_m256i(),
                 mant: set_splat_i32_m256i(m),
                 mant_sw: set_splat_i32_m256i(m),
-                sh: set_splat_i32_m256i(so - 32),
+                rnd: set_splat_i32_m256i(1 << (so - 32)),
+                sh1: set_splat_i32_m256i(so - 32 + 1),
             },
             out: Out {
                 zp: set_splat_i16_m256i(i16::from(q.out.zero_point)),
@@ -777,14 +862,13 @@ impl AddV {
 
     /// `requantize((x − z)·2²⁰, m)` of eight int8 values (the low eight bytes of `x`).
     #[inline(always)]
-    fn rescale(x: m128i, z: m256i, mant: m256i, s: m128i) -> m256i {
+    fn rescale(x: m128i, z: m256i, mant: m256i, rnd: m256i, s: m128i) -> m256i {
         let d = sub_i32_m256i(convert_to_i32_m256i_from_lower8_i8_m128i(x), z);
         let ad = abs_i32_m256i(d);
-        let one = set_splat_i64_m256i(1);
         let qe = mul_u64_low_bits_m256i(ad, mant);
         let qo = mul_u64_low_bits_m256i(shr_imm_u64_m256i::<32>(ad), mant);
-        let qe = shr_imm_u64_m256i::<1>(add_i64_m256i(shr_all_u64_m256i(qe, s), one));
-        let qo = shr_imm_u64_m256i::<1>(add_i64_m256i(shr_all_u64_m256i(qo, s), one));
+        let qe = shr_all_u64_m256i(add_i64_m256i(qe, rnd), s);
+        let qo = shr_all_u64_m256i(add_i64_m256i(qo, rnd), s);
         let q = blend_imm_i32_m256i::<0b1010_1010>(qe, shl_imm_u64_m256i::<32>(qo));
         sign_apply_i32_m256i(q, d)
     }
@@ -793,8 +877,8 @@ impl AddV {
     #[inline(always)]
     fn sum8(&self, x: m128i, y: m128i) -> m256i {
         let s = add_i32_m256i(
-            Self::rescale(x, self.za, self.ma, self.sa),
-            Self::rescale(y, self.zb, self.mb, self.sb),
+            Self::rescale(x, self.za, self.ma, self.ra, self.sa),
+            Self::rescale(y, self.zb, self.mb, self.rb, self.sb),
         );
         rq(s, &self.rq)
     }
