@@ -276,24 +276,32 @@ struct Pw<'a> {
 impl Pw<'_> {
     /// Output blocks `b0 .. b0 + NB` of every pixel, `P` pixels per register tile; returns `NB`.
     fn run<const NB: usize, const P: usize>(&self, b0: usize, out: &mut [i8]) -> usize {
+        // The tile's input pairs, sign-extended: pixel p's pair k is xs[p·kp + k] (P ≤ 8).
+        let mut xs = [[0i32; MAX_CHANNELS / 2]; 8];
         let n = self.src.len() / self.cin;
         let mut p0 = 0;
         while p0 + P <= n {
-            self.tile::<NB, P>(b0, p0, out);
+            self.tile::<NB, P>(b0, p0, out, &mut xs);
             p0 += P;
         }
         while p0 < n {
-            self.tile::<NB, 1>(b0, p0, out);
+            self.tile::<NB, 1>(b0, p0, out, &mut xs);
             p0 += 1;
         }
         NB
     }
 
     #[inline(always)]
-    fn tile<const NB: usize, const P: usize>(&self, b0: usize, p0: usize, out: &mut [i8]) {
+    fn tile<const NB: usize, const P: usize>(
+        &self,
+        b0: usize,
+        p0: usize,
+        out: &mut [i8],
+        xs: &mut [[i32; MAX_CHANNELS / 2]; 8],
+    ) {
         let (cin, kp) = (self.cin, self.kp);
         // The tile's input pairs, sign-extended: pixel p's pair k is xs[p·kp + k].
-        let mut xs = [[0i32; MAX_CHANNELS / 2]; P];
+        // Every pair read below is written first (the buffer lives across tiles).
         let xs = xs.as_flattened_mut();
         let tile = &self.src[p0 * cin..(p0 + P) * cin];
         if cin.is_multiple_of(2) {
