@@ -11,10 +11,13 @@
 //! four at a time (one pass over the centred input per block of four weight rows).
 //! Layers wider than [`MAX_FAST_CHANNELS`] (input or output) fall back to the reference kernels.
 //!
-//! The public `conv3x3_image`, `depthwise3x3`, `pointwise`, `add` and `add_in_place` dispatch:
-//! to [`super::wide`] where [`super::wide::ENABLED`] (every target but 32-bit ARM), else to the
-//! register-lean `*_mcu` kernels here, which the Cortex-M7 runs (`firmware-sim`'s
-//! `count_costmap` pins their instruction count). Both sets are tested against the references.
+//! The public `conv3x3_image`, `conv3x3`, `depthwise3x3`, `pointwise`, `add` and
+//! `add_in_place` dispatch: on x86-64 built with AVX2 (the host's x86-64-v3 build) first to
+//! `super::avx2` (explicit 256-bit kernels; each declines, returning `None`, the layers it does
+//! not cover); then to [`super::wide`] where [`super::wide::ENABLED`] (every target but 32-bit
+//! ARM), else to the register-lean `*_mcu` kernels here, which the Cortex-M7 runs
+//! (`firmware-sim`'s `count_costmap` pins their instruction count). All are tested against the
+//! references.
 
 use super::ops::{self, w8, Activation, KernelError, Layer, Shape};
 use super::quant::{self, Multiplier};

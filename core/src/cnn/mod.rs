@@ -21,8 +21,10 @@
 //! caller lends (a preset's `MODEL_ARENA_BYTES`; [`Model::parse_for`] checks the plan fits).
 //! Kernels: [`ops`] holds the portable reference of each operator, [`fast`] the faster kernels
 //! tested bit-identical against them; [`Config::kernels`] chooses. [`fast`]'s entry points run
-//! the wide-SIMD kernels of [`wide`] on hosts with wide vectors (x86-64-v3, AArch64) and its own
-//! register-lean kernels on the Cortex-M7 ([`wide::ENABLED`]); both are tested against [`ops`].
+//! the explicit AVX2 kernels of `avx2` on x86-64 builds with AVX2 (where they cover the layer),
+//! the autovectorised wide-SIMD kernels of [`wide`] on other hosts with wide vectors (AArch64)
+//! and for the rest, and its own register-lean kernels on the Cortex-M7 ([`wide::ENABLED`]);
+//! all are tested against [`ops`].
 //! [`Model::run_observed`] calls back after each op (the host benchmark's per-op profile).
 
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]

@@ -1,6 +1,7 @@
-//! Kernels for hosts with wide SIMD (x86-64-v3 AVX2, AArch64 NEON), bit-identical to the
-//! references in [`super::ops`]. Portable safe Rust shaped so LLVM vectorises it; the Cortex-M7
-//! keeps the register-lean kernels of [`super::fast`] (see [`ENABLED`]).
+//! Kernels for hosts with wide SIMD (AArch64 NEON; on x86-64 the layers the explicit AVX2
+//! kernels of `super::avx2` decline), bit-identical to the references in [`super::ops`].
+//! Portable safe Rust shaped so LLVM vectorises it; the Cortex-M7 keeps the register-lean
+//! kernels of [`super::fast`] (see [`ENABLED`]).
 //!
 //! Three ideas carry the speed:
 //! - **Biased activations.** An int8 activation `x` enters every product as the byte
