@@ -136,9 +136,22 @@ fn robust(e2: f32, delta: f32, robust: bool) -> (f32, f32) {
     (2.0 * delta * e - delta * delta, delta / e)
 }
 
+/// The residual of [`residual`] without its Jacobian (the same operations, so the same bits):
+/// what the cost evaluations and the gate need.
+#[inline]
+fn residual_only(cam: &StereoCamera<f32>, pose: &Se3<f32>, o: &PoseObs) -> Option<Vector3<f32>> {
+    let q = pose.act(&o.p_w);
+    let m = cam.project_stereo(&q)?;
+    let mut r = Vector3::new(o.u - m.x, o.v - m.y, o.u_r - m.z);
+    if !o.is_stereo() {
+        r.z = 0.0;
+    }
+    Some(r)
+}
+
 fn chi2_at(cam: &StereoCamera<f32>, pose: &Se3<f32>, o: &PoseObs) -> f32 {
-    match residual(cam, pose, o) {
-        Some((r, _)) => r.dot(&r) * o.inv_sigma2,
+    match residual_only(cam, pose, o) {
+        Some(r) => r.dot(&r) * o.inv_sigma2,
         None => CHI2_BEHIND,
     }
 }
