@@ -50,6 +50,11 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
     if w <= BLUR_RADIUS || h <= BLUR_RADIUS || dst.len() < w * h || tmp.len() < w * 7 {
         return false;
     }
+    // x86-64 with AVX2: the explicit kernel (same bytes) for rows it takes.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if w >= super::avx2::MIN_WIDTH {
+        return super::avx2::blur_7x7(src, dst, tmp);
+    }
     let t = BLUR_TAPS;
     // Horizontal pass of one source row into `out` (sums of u8 × taps, ≤ 255·256).
     let hpass = |y: usize, out: &mut [u16]| {
@@ -598,7 +603,7 @@ mod tests {
         /// The blur equals the exact 2D sum on random sizes (rows narrower than the kernel
         /// included) and textures, saturated regions included (the largest sums).
         #[test]
-        fn blur_equals_direct_2d_sum(w in 4usize..70, h in 4usize..30, seed in 0u64..u64::MAX) {
+        fn blur_equals_direct_2d_sum(w in 4usize..110, h in 4usize..30, seed in 0u64..u64::MAX) {
             let mut rng = crate::rng::Rng::new(seed);
             let src: std::vec::Vec<u8> = (0..w * h)
                 .map(|_| match rng.below(4) {

@@ -45,6 +45,8 @@
 //! ([`Stats::candidates_dropped`]). Levels narrower than `2·EDGE_THRESHOLD + 1` px are skipped
 //! and counted.
 
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+pub mod avx2;
 pub mod brief;
 pub mod fast;
 pub mod orientation;

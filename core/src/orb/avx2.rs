@@ -1,0 +1,194 @@
+//! The BRIEF blur ([`super::brief::blur_7x7`]) with explicit AVX2 instructions for x86-64 built
+//! with AVX2 (the host's x86-64-v3 build), through `safe_arch`; the same bytes as the portable
+//! kernel (its proptest against the direct 2D sum runs on whichever the build uses).
+//!
+//! - Horizontal pass, `u8 → u16`: `vpmaddubsw` of the row bytes against tap pairs, four per
+//!   parity (taps (0, 1), (2, 3), (4, 5), (6, –) from bases `x − 3, x − 1, x + 1, x + 3`, plus one
+//!   for the odd outputs): each pair sum is at most `255 · 103 < 2¹⁵`, so nothing saturates, and
+//!   the four-term sum (at most `255 · 256`) is exact in wrapping 16-bit lanes. Stored biased by
+//!   `−2¹⁵` (`x ^ 0x8000`), so the vertical pass can use signed products.
+//! - Vertical pass, `u16 → u8`: `vpmaddwd` of row pairs (0, 6), (1, 5), (2, 4) against the equal
+//!   taps and (3, constant 512) against (54, 16 448), which adds back the bias and the rounding:
+//!   `Σ t·r + 2¹⁵ = Σ t·(r − 2¹⁵) + 512 · 16 448`.
+
+use safe_arch::*;
+
+use super::brief::{BLUR_RADIUS, BLUR_TAPS};
+use crate::image::ImageView;
+
+/// Narrowest row the vector passes take (one 32-pixel block plus the taps); narrower images
+/// use the portable kernel.
+pub const MIN_WIDTH: usize = 40;
+
+const BIAS: u16 = 0x8000;
+
+#[inline(always)]
+fn ld32(s: &[u8], at: usize) -> m256i {
+    match s.get(at..at + 32).map(<&[u8; 32]>::try_from) {
+        Some(Ok(a)) => m256i::from(*a),
+        // Unreachable: callers stay inside the row (checked by the block bounds).
+        _ => zeroed_m256i(),
+    }
+}
+
+#[inline(always)]
+fn ld16x16(s: &[u16], at: usize) -> m256i {
+    match s.get(at..at + 16).map(<&[u16; 16]>::try_from) {
+        Some(Ok(a)) => m256i::from(*a),
+        _ => zeroed_m256i(),
+    }
+}
+
+fn reflect(i: isize, n: usize) -> usize {
+    let n = n as isize;
+    let r = if i < 0 {
+        -i
+    } else if i >= n {
+        2 * n - 2 - i
+    } else {
+        i
+    };
+    r.clamp(0, n - 1) as usize
+}
+
+/// Sixteen horizontal sums at `b, b + 2, …, b + 30` (taps as byte pairs `ws`).
+#[inline(always)]
+fn hsum(row: &[u8], b: usize, ws: &[m256i; 4]) -> m256i {
+    let a = mul_u8i8_add_horizontal_saturating_m256i(ld32(row, b - 3), ws[0]);
+    let c = mul_u8i8_add_horizontal_saturating_m256i(ld32(row, b - 1), ws[1]);
+    let d = mul_u8i8_add_horizontal_saturating_m256i(ld32(row, b + 1), ws[2]);
+    let e = mul_u8i8_add_horizontal_saturating_m256i(ld32(row, b + 3), ws[3]);
+    add_i16_m256i(add_i16_m256i(a, c), add_i16_m256i(d, e))
+}
+
+/// Sixteen vertical outputs at `x` as `u16`, in order (unpack puts [0‥3, 8‥11] | [4‥7, 12‥15]
+/// in the lanes; the unsigned pack of the two halves restores the order).
+#[inline(always)]
+fn vsum(r: &[&[u16]; 7], x: usize, ws: &[m256i; 4]) -> m256i {
+    let v: [m256i; 7] = core::array::from_fn(|k| ld16x16(r[k], x));
+    let c512 = set_splat_i16_m256i(512);
+    let mut lo = zeroed_m256i();
+    let mut hi = zeroed_m256i();
+    for (i, (a, b)) in [(v[0], v[6]), (v[1], v[5]), (v[2], v[4]), (v[3], c512)]
+        .into_iter()
+        .enumerate()
+    {
+        lo = add_i32_m256i(
+            lo,
+            mul_i16_horizontal_add_m256i(unpack_low_i16_m256i(a, b), ws[i]),
+        );
+        hi = add_i32_m256i(
+            hi,
+            mul_i16_horizontal_add_m256i(unpack_high_i16_m256i(a, b), ws[i]),
+        );
+    }
+    pack_i32_to_u16_m256i(shr_imm_u32_m256i::<16>(lo), shr_imm_u32_m256i::<16>(hi))
+}
+
+/// One row's horizontal sums, biased: `out[x] = (Σ_k t_k · row[reflect(x + k − 3)]) ^ 0x8000`.
+fn hpass(row: &[u8], out: &mut [u16]) {
+    let w = row.len();
+    let t = BLUR_TAPS;
+    let scalar = |x: usize| {
+        let mut s = 0u32;
+        for (k, tap) in t.iter().enumerate() {
+            let xi = reflect(x as isize + k as isize - BLUR_RADIUS as isize, w);
+            s += u32::from(row[xi]) * tap;
+        }
+        (s as u16) ^ BIAS
+    };
+    let pairs = |a: u32, b: u32| -> m256i {
+        let p: [i8; 32] = core::array::from_fn(|i| if i % 2 == 0 { a as i8 } else { b as i8 });
+        m256i::from(p)
+    };
+    let (w01, w23, w45, w6) = (
+        pairs(t[0], t[1]),
+        pairs(t[2], t[3]),
+        pairs(t[4], t[5]),
+        pairs(t[6], 0),
+    );
+    let bias = set_splat_i16_m256i(BIAS as i16);
+    for x in 0..BLUR_RADIUS {
+        out[x] = scalar(x);
+    }
+    // Blocks of 32 outputs x .. x + 32 read row[x − 3 .. x + 36]; the last one overlaps the one
+    // before it, the 4 outputs no block reaches are scalar.
+    let mut x = BLUR_RADIUS;
+    let last = w - 36;
+    let mut done = false;
+    while !done {
+        if x >= last {
+            x = last;
+            done = true;
+        }
+        // Even outputs x + 2i and odd outputs x + 2i + 1, interleaved back in order.
+        let ws = [w01, w23, w45, w6];
+        let (e, o) = (hsum(row, x, &ws), hsum(row, x + 1, &ws));
+        let lo = unpack_low_i16_m256i(e, o);
+        let hi = unpack_high_i16_m256i(e, o);
+        let v0 = bitxor_m256i(permute2z_m256i::<0x20>(lo, hi), bias);
+        let v1 = bitxor_m256i(permute2z_m256i::<0x31>(lo, hi), bias);
+        if let Some(d) = out.get_mut(x..x + 32) {
+            let (d0, d1) = d.split_at_mut(16);
+            let a0: [u16; 16] = v0.into();
+            let a1: [u16; 16] = v1.into();
+            d0.copy_from_slice(&a0);
+            d1.copy_from_slice(&a1);
+        }
+        x += 32;
+    }
+    for (xi, o) in out.iter_mut().enumerate().take(w).skip(w - 4) {
+        *o = scalar(xi);
+    }
+}
+
+/// [`super::brief::blur_7x7`] (same contract) for rows of at least [`MIN_WIDTH`] px.
+pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
+    let (w, h) = (src.width(), src.height());
+    if w < MIN_WIDTH || h <= BLUR_RADIUS || dst.len() < w * h || tmp.len() < w * 7 {
+        return false;
+    }
+    let t = BLUR_TAPS;
+    let tw = |a: u32, b: u32| {
+        set_splat_i32_m256i(((a as u16 as u32) | ((b as u16 as u32) << 16)) as i32)
+    };
+    let (w06, w15, w24, w3c) = (
+        tw(t[0], t[6]),
+        tw(t[1], t[5]),
+        tw(t[2], t[4]),
+        tw(t[3], 16_448),
+    );
+    let ws = [w06, w15, w24, w3c];
+    let (ring, _) = tmp.split_at_mut(w * 7);
+    let mut loaded: [isize; 7] = [-1; 7];
+    for y in 0..h {
+        for k in 0..7 {
+            let sy = reflect(y as isize + k as isize - BLUR_RADIUS as isize, h);
+            let slot = sy % 7;
+            if loaded[slot] != sy as isize {
+                hpass(src.row(sy), &mut ring[slot * w..(slot + 1) * w]);
+                loaded[slot] = sy as isize;
+            }
+        }
+        let r: [&[u16]; 7] = core::array::from_fn(|k| {
+            let sy = reflect(y as isize + k as isize - BLUR_RADIUS as isize, h);
+            let slot = sy % 7;
+            &ring[slot * w..(slot + 1) * w]
+        });
+        let out = &mut dst[y * w..(y + 1) * w];
+        let mut x = 0;
+        loop {
+            let v = pack_i16_to_u8_m256i(vsum(&r, x, &ws), vsum(&r, x + 16, &ws));
+            let v: [u8; 32] = shuffle_ai_i64_all_m256i::<0b11_01_10_00>(v).into();
+            if let Some(d) = out.get_mut(x..x + 32) {
+                d.copy_from_slice(&v);
+            }
+            if x + 32 >= w {
+                break;
+            }
+            // The last block overlaps the one before it (w ≥ 32).
+            x = (x + 32).min(w - 32);
+        }
+    }
+    true
+}
