@@ -108,8 +108,8 @@ fn hpass(row: &[u8], out: &mut [u16]) {
         pairs(t[6], 0),
     );
     let bias = set_splat_i16_m256i(BIAS as i16);
-    for x in 0..BLUR_RADIUS {
-        out[x] = scalar(x);
+    for (x, o) in out.iter_mut().enumerate().take(BLUR_RADIUS) {
+        *o = scalar(x);
     }
     // Blocks of 32 outputs x .. x + 32 read row[x − 3 .. x + 36]; the last one overlaps the one
     // before it, the 4 outputs no block reaches are scalar.
