@@ -400,6 +400,51 @@ fn image_stem_fast_equals_reference() {
     }
 }
 
+/// The AVX2 depthwise on rows that need its larger staging buffers (4 096 and 8 192 bytes),
+/// both strides, and a row too wide for them (declined, so the caller falls back).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[test]
+fn avx2_depthwise_wide_rows() {
+    use super::avx2;
+    let mut rng = Rng::new(5);
+    for (w, c, stride, taken) in [
+        (60usize, 64usize, 1u8, true),
+        (120, 64, 2, true),
+        (126, 64, 1, true),
+        (170, 48, 1, false),
+    ] {
+        let h = 3;
+        let shape = Shape::new(h, w, c);
+        let src: Vec<i8> = rand_bytes(&mut rng, h * w * c)
+            .into_iter()
+            .map(|b| b as i8)
+            .collect();
+        let zp = -7i8;
+        let spec = conv_spec(&mut rng, tag::DEPTHWISE3X3, 1, c, c, stride, zp);
+        let layer = Layer {
+            weights: &spec.weights,
+            channels: Channels::new(&spec.channels, c).unwrap(),
+            in_zp: i32::from(zp),
+            out: spec.out,
+            stride: usize::from(stride),
+        };
+        let n = shape.strided(usize::from(stride), c).len().unwrap();
+        let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+        ops::depthwise3x3(&src, shape, &mut a, &layer).unwrap();
+        match avx2::depthwise3x3(&src, shape, &mut b, &layer) {
+            Some(r) => {
+                assert!(taken, "{w}x{c}: expected a decline");
+                r.unwrap();
+                assert_eq!(a, b, "{w}x{c} s{stride}");
+            }
+            None => assert!(!taken, "{w}x{c} s{stride} declined"),
+        }
+        // Whatever the AVX2 kernel declines, the dispatcher still computes exactly.
+        fast::depthwise3x3(&src, shape, &mut b, &layer).unwrap();
+        assert_eq!(a, b);
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
