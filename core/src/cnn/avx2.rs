@@ -516,26 +516,19 @@ impl DwLayer<'_> {
         let nch = flat.div_ceil(16);
         let lanes = (16 * nch + c).div_ceil(16) * 16;
         for oy in 0..os.h {
-            for ky in 0..3 {
-                let iy = (oy * st + ky) as isize - 1;
-                let r = (iy + 1) as usize % 3;
-                if tag[r] != iy {
-                    tag[r] = iy;
-                    let line = (iy >= 0 && (iy as usize) < s.h)
-                        .then(|| &src[iy as usize * row..(iy as usize + 1) * row]);
-                    stage(&mut ta, &mut tb, line, s.w, c, st, zp8);
-                    let x1 = if st == 1 { &ta[c..] } else { &tb[..] };
-                    let (x0, _) = ta.as_chunks::<16>();
-                    let (x1, _) = x1.as_chunks::<16>();
-                    let (dst, _) = hp[r][..lanes].as_chunks_mut::<8>();
-                    for (d, (a, b)) in dst.chunks_exact_mut(2).zip(x0.iter().zip(x1)) {
-                        let (a, b) = (m128i::from(*a), m128i::from(*b));
-                        d[0] = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(a, b)).into();
-                        d[1] =
-                            convert_to_i16_m256i_from_i8_m128i(unpack_high_i8_m128i(a, b)).into();
-                    }
+            ring_update(oy, st, s.h, &mut tag, |r, iy| {
+                let line = iy.map(|iy| &src[iy * row..(iy + 1) * row]);
+                stage(&mut ta, &mut tb, line, s.w, c, st, zp8);
+                let x1 = if st == 1 { &ta[c..] } else { &tb[..] };
+                let (x0, _) = ta.as_chunks::<16>();
+                let (x1, _) = x1.as_chunks::<16>();
+                let (dst, _) = hp[r][..lanes].as_chunks_mut::<8>();
+                for (d, (a, b)) in dst.chunks_exact_mut(2).zip(x0.iter().zip(x1)) {
+                    let (a, b) = (m128i::from(*a), m128i::from(*b));
+                    d[0] = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(a, b)).into();
+                    d[1] = convert_to_i16_m256i_from_i8_m128i(unpack_high_i8_m128i(a, b)).into();
                 }
-            }
+            });
             // Per ky the pair rows at lane 0 and lane c, as 8-lane chunks cut to one length.
             let pr: [&[[i32; 8]]; 6] = core::array::from_fn(|t| {
                 let rr = &hp[(oy * st + t / 2) % 3];
@@ -585,6 +578,27 @@ fn dw_chunk(
         }
     }
     (rq(a[0], &rg[0]), rq(a[1], &rg[1]))
+}
+
+/// The three input rows of output row `oy` (stride `st`, input height `h`) live in a ring of
+/// three slots, slot `(iy + 1) mod 3` for row `iy`; calls `load(slot, row)` for each not staged
+/// there yet (`row` is `None` for the padding rows above and below the tensor).
+#[inline(always)]
+fn ring_update(
+    oy: usize,
+    st: usize,
+    h: usize,
+    tag: &mut [isize; 3],
+    mut load: impl FnMut(usize, Option<usize>),
+) {
+    for ky in 0..3 {
+        let iy = (oy * st + ky) as isize - 1;
+        let r = (iy + 1) as usize % 3;
+        if tag[r] != iy {
+            tag[r] = iy;
+            load(r, (iy >= 0 && (iy as usize) < h).then_some(iy as usize));
+        }
+    }
 }
 
 /// Stages one input row (`None`: outside the tensor, all zero point) for [`depthwise3x3`]:
@@ -704,16 +718,10 @@ pub fn conv3x3_image(
     let mut tag = [isize::MIN; 3];
     let zero = [0u8; 16 + SLACK];
     for oy in 0..os.h {
-        for ky in 0..3 {
-            let iy = (oy * st + ky) as isize - 1;
-            let r = (iy + 1) as usize % 3;
-            if tag[r] != iy {
-                tag[r] = iy;
-                let line = (iy >= 0 && (iy as usize) < s.h)
-                    .then(|| &src[iy as usize * row_stride..iy as usize * row_stride + s.w]);
-                stage_image(&mut ra[r], &mut rb[r], line, st);
-            }
-        }
+        ring_update(oy, st, s.h, &mut tag, |r, iy| {
+            let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + s.w]);
+            stage_image(&mut ra[r], &mut rb[r], line, st);
+        });
         // Tap t = 3·ky + kx of output pixel j is byte j of `taps[t]`; a tenth, zero tap.
         let taps: [&[u8]; 10] = core::array::from_fn(|t| {
             if t == 9 {
@@ -1030,16 +1038,11 @@ pub fn conv3x3(
     };
     let row = s.w * cin;
     for oy in 0..os.h {
-        for ky in 0..3 {
-            let iy = (oy + ky) as isize - 1;
-            let r = (iy + 1) as usize % 3;
-            if rows.tag[r] != iy {
-                rows.tag[r] = iy;
-                let line = (iy >= 0 && (iy as usize) < s.h)
-                    .then(|| &src[iy as usize * row_stride..iy as usize * row_stride + row]);
-                stage(&mut rows.a[r], &mut rows.b[r], line, s.w, cin, 1, zp8);
-            }
-        }
+        let Rows { a, b, tag } = &mut rows;
+        ring_update(oy, 1, s.h, tag, |r, iy| {
+            let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + row]);
+            stage(&mut a[r], &mut b[r], line, s.w, cin, 1, zp8);
+        });
         let rs: [&[i8]; 3] = core::array::from_fn(|ky| &rows.a[(oy + ky) % 3][..]);
         let orow = &mut out[oy * os.w * cout..(oy + 1) * os.w * cout];
         for (co, (wc, rc)) in wv.iter().zip(&rqs).take(cout).enumerate() {

@@ -13,7 +13,7 @@
 
 use safe_arch::*;
 
-use super::brief::{BLUR_RADIUS, BLUR_TAPS};
+use super::brief::{reflect, BLUR_RADIUS, BLUR_TAPS};
 use crate::image::ImageView;
 
 /// Narrowest row the vector passes take (one 32-pixel block plus the taps); narrower images
@@ -37,18 +37,6 @@ fn ld16x16(s: &[u16], at: usize) -> m256i {
         Some(Ok(a)) => m256i::from(*a),
         _ => zeroed_m256i(),
     }
-}
-
-fn reflect(i: isize, n: usize) -> usize {
-    let n = n as isize;
-    let r = if i < 0 {
-        -i
-    } else if i >= n {
-        2 * n - 2 - i
-    } else {
-        i
-    };
-    r.clamp(0, n - 1) as usize
 }
 
 /// Sixteen horizontal sums at `b, b + 2, …, b + 30` (taps as byte pairs `ws`).

@@ -27,7 +27,7 @@ pub const BLUR_RADIUS: usize = 3;
 
 /// Reflect-101 index for `i` in `-(BLUR_RADIUS)..n + BLUR_RADIUS` (requires `n > BLUR_RADIUS`).
 #[inline]
-fn reflect(i: isize, n: usize) -> usize {
+pub(crate) fn reflect(i: isize, n: usize) -> usize {
     let n = n as isize;
     let r = if i < 0 {
         -i
