@@ -18,7 +18,7 @@
 //!
 //! The activation zero point is folded into the bias (`bias − z·Σw`, wrapping `i32`, exact).
 //! Requantisation is [`super::quant::requantize`] for multipliers `M < 1/4` (`s ≥ 32`, every
-//! channel of a quantised network: see [`super::wide::rq_hi`]) on eight lanes at a time; a layer
+//! channel of a quantised network: see `super::wide::rq_hi`) on eight lanes at a time; a layer
 //! with a larger multiplier, a channel count these kernels do not cover, or rows wider than the
 //! stack buffers goes to [`super::wide`] (each kernel returns `None` then).
 
@@ -85,7 +85,7 @@ fn rq_lanes(layer: &Layer<'_>, fb: &impl Fn(usize) -> i32, ch: impl Fn(usize) ->
     }
 }
 
-/// [`super::wide::rq_hi`] on eight lanes: `acc` already holds the folded bias.
+/// `super::wide::rq_hi` on eight lanes: `acc` already holds the folded bias.
 #[inline(always)]
 fn rq(acc: m256i, r: &RqV) -> m256i {
     let ax = abs_i32_m256i(acc);

@@ -13,11 +13,11 @@
 //!   weights transposed once per call to `[cin][cout]` in a stack buffer), several pixels share
 //!   each weight load, and each pixel's byte is broadcast: `P × NB` vector accumulators stay in
 //!   registers for the whole reduction over input channels.
-//! - **Requantisation over a row of outputs.** [`rq_hi`] is the runtime's rounding rule
+//! - **Requantisation over a row of outputs.** `rq_hi` is the runtime's rounding rule
 //!   ([`super::quant::requantize`], one rounding, half away from zero) written without branches for the
 //!   multipliers of a quantised network (`r − 1 ≥ 32`, i.e. `M < 1/4`: the 64-bit product's high
 //!   word shifted once), so a row of per-channel multipliers vectorises (`vpmuludq`, `vpsrlvd`).
-//!   Layers with a larger multiplier take [`rq_any`], the general branchless form on 64-bit lanes.
+//!   Layers with a larger multiplier take `rq_any`, the general branchless form on 64-bit lanes.
 //!
 //! Stack buffers per call: at most [`MAX_WIDE_WEIGHTS`] `i16` (8 KiB) of transposed weights and
 //! per-channel tables of [`MAX_WIDE_CHANNELS`] entries; wider layers fall back to [`super::fast`].
@@ -88,7 +88,7 @@ struct Requant {
     mant: [u32; MAX_WIDE_CHANNELS],
     /// `s − 32` when [`Self::hi`], else `s`.
     sh: [u32; MAX_WIDE_CHANNELS],
-    /// Every channel has `s ≥ 32` ([`rq_hi`] applies).
+    /// Every channel has `s ≥ 32` (`rq_hi` applies).
     hi: bool,
     zp: i32,
     lo: i32,
