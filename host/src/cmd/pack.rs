@@ -19,8 +19,12 @@ use std::path::PathBuf;
 /// Images are not cropped (the Qvga firmware takes at most 320x240).
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// The sequence: kitti:DIR, euroc:DIR, synth:SUITE/SPLIT/INDEX[/RES][@FRAMES], or a folder.
-    #[arg(long)]
+    /// The sequence: `kitti:DIR`, `euroc:DIR`, `synth:SUITE/SPLIT/INDEX[/RES][@FRAMES]`, or a
+    /// folder.
+    #[arg(
+        long,
+        help = "The sequence: kitti:DIR, euroc:DIR, synth:SUITE/SPLIT/INDEX[/RES][@FRAMES], or a folder"
+    )]
     pub dataset: String,
     /// Output file (.ivseq).
     #[arg(long)]

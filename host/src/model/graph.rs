@@ -5,8 +5,8 @@
 //! `Clip(0, 6)`), residual `Add`, and a final `Sigmoid`. Tensor 0 is the image (`[1, 1, H, W]`,
 //! pixel / 255); node `i` produces tensor `i + 1` (after its fused activation).
 //!
-//! [`reference`] builds the MobileNetV2-style reference network of a preset with seeded weights;
-//! [`Graph::to_onnx`] writes it as an ONNX `ModelProto`; [`Graph::from_onnx`] reads an ONNX model
+//! [`reference()`] builds the MobileNetV2-style reference network of a preset with seeded weights;
+//! [`Graph::to_onnx_with`] writes it as an ONNX `ModelProto` ([`Graph::to_onnx_bytes`] as bytes); [`Graph::from_onnx`] reads an ONNX model
 //! back, rejecting any node the core cannot run with an error naming the node and its op.
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
