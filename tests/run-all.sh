@@ -43,6 +43,9 @@ step "cargo clippy -D warnings"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 (cd firmware-sim && cargo clippy --release --locked -- -D warnings)
 
+step "cargo doc -D warnings (no broken links in the API docs)"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+
 step "core for bare-metal targets"
 cargo build -p ivslam-core --release --locked --target thumbv7em-none-eabihf
 cargo build -p ivslam-core --release --locked --target aarch64-unknown-none
