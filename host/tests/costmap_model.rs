@@ -86,6 +86,35 @@ fn reference_networks_fit_their_presets() {
     }
 }
 
+/// The fast kernels (on x86-64 the AVX2 ones, with their larger row buffers at Vga and Kitti)
+/// give the reference kernels' costmap bit for bit on every preset's reference network.
+#[test]
+fn fast_kernels_equal_reference_on_every_preset() {
+    use ivslam_core::cnn::{Config, Kernels};
+    for p in ivslam_core::preset::ALL {
+        let g = graph::reference(p.height, p.width, 3);
+        let (_, blob) = export(&g);
+        let m = Model::parse_for(&blob, p).unwrap();
+        let img = &test_images(p.width, p.height)[0];
+        let view = ivslam_core::image::ImageView::packed(&img.pixels, p.width, p.height).unwrap();
+        let mut arena = vec![0i8; m.arena_bytes()];
+        let cells = p.costmap_width * p.costmap_height;
+        let (mut fast, mut reference) = (vec![0u8; cells], vec![0u8; cells]);
+        m.run_into(&view, &mut arena, &mut fast, &Config::default())
+            .unwrap();
+        let slow = Config {
+            kernels: Kernels::Reference,
+        };
+        m.run_into(&view, &mut arena, &mut reference, &slow)
+            .unwrap();
+        assert_eq!(fast, reference, "{}", p.name);
+        let (lo, hi) = fast
+            .iter()
+            .fold((255u8, 0u8), |(l, h), &v| (l.min(v), h.max(v)));
+        assert!(hi > lo, "{}: constant costmap {lo}", p.name);
+    }
+}
+
 #[test]
 fn int8_tracks_tract_float() {
     let g = graph::reference(240, 320, 1);
