@@ -24,8 +24,8 @@
 //!
 //! Stack per call (host only; this module is not compiled for the Cortex-M7): the depthwise
 //! staging is sized to the row in three classes, at most ≈ 115 KiB for Kitti-width rows
-//! (three 8 KiB-lane `i32` pair rows plus two byte rows); the 3×3 head ≈ 50 KiB, the stem
-//! ≈ 9 KiB, pointwise ≈ 9 KiB of weight vectors. No buffer lives across calls.
+//! (three 8 KiB-lane `i32` pair rows plus two byte rows); the 3×3 head ≈ 60 KiB, the stem
+//! ≈ 10 KiB, pointwise ≈ 9 KiB. No buffer lives across calls.
 
 use safe_arch::*;
 
