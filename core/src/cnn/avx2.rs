@@ -58,6 +58,18 @@ struct RqV {
     sh1: m256i,
 }
 
+impl RqV {
+    fn zero() -> Self {
+        Self {
+            fb: zeroed_m256i(),
+            mant: zeroed_m256i(),
+            mant_sw: zeroed_m256i(),
+            rnd: zeroed_m256i(),
+            sh1: zeroed_m256i(),
+        }
+    }
+}
+
 fn s_of(m: Multiplier) -> i32 {
     30 - i32::from(m.shift)
 }
@@ -212,13 +224,7 @@ pub fn pointwise(
             .fold(0i32, |t, &v| t.wrapping_add(w8(v)));
         layer.channels.get(co).0.wrapping_sub(zp.wrapping_mul(ws))
     };
-    let mut rqs = [RqV {
-        fb: zeroed_m256i(),
-        mant: zeroed_m256i(),
-        mant_sw: zeroed_m256i(),
-        rnd: zeroed_m256i(),
-        sh1: zeroed_m256i(),
-    }; MAX_VECS];
+    let mut rqs = [RqV::zero(); MAX_VECS];
     for (j, r) in rqs[..nb].iter_mut().enumerate() {
         *r = rq_lanes(layer, &fb, |l| 8 * j + l);
     }
@@ -396,14 +402,6 @@ impl Pw<'_> {
 // ------------------------------------------------------------------------------------------
 // Depthwise.
 
-/// Staged input rows of a depthwise layer: three padded rows (stride 1) or their even and odd
-/// columns (stride 2), in a ring indexed by `(iy + 1) mod 3`.
-struct Rows {
-    a: [[i8; MAX_ROW_BYTES + SLACK]; 3],
-    b: [[i8; MAX_ROW_BYTES + SLACK]; 3],
-    tag: [isize; 3],
-}
-
 /// [`ops::depthwise3x3`] with AVX2 (see the module docs); `None` when the layer is not covered
 /// (channels neither a divisor nor a multiple of 16, or more than [`MAX_CHANNELS`]).
 pub fn depthwise3x3(
@@ -440,14 +438,7 @@ pub fn depthwise3x3(
     };
     // Per 16-lane chunk of the period: requantisation and weights of both halves.
     let sets = period / 16;
-    let zero = RqV {
-        fb: zeroed_m256i(),
-        mant: zeroed_m256i(),
-        mant_sw: zeroed_m256i(),
-        rnd: zeroed_m256i(),
-        sh1: zeroed_m256i(),
-    };
-    let mut rqs = [[zero; 2]; MAX_CHANNELS / 16];
+    let mut rqs = [[RqV::zero(); 2]; MAX_CHANNELS / 16];
     // wv[g][ky][j][h]: j = 0 pairs taps (ky, 0) and (ky, 1), j = 1 pairs (ky, 2) with zero.
     let mut wv = [[[[zeroed_m256i(); 2]; 2]; 3]; MAX_CHANNELS / 16];
     for g in 0..sets {
@@ -608,11 +599,14 @@ fn ring_update(
 
 /// Stages one input row (`None`: outside the tensor, all zero point) for [`depthwise3x3`]:
 /// stride 1, `a` = the row padded by one pixel of `zp` on each side; stride 2, `a` = the padded
-/// row's even pixels, `b` its odd pixels. Bytes past the row keep `zp` (set at creation).
+/// row's even pixels, `b` its odd pixels (`b` is untouched at stride 1). Bytes past the row
+/// keep `zp` (set at creation).
 fn stage(a: &mut [i8], b: &mut [i8], line: Option<&[i8]>, w: usize, c: usize, st: usize, zp: i8) {
     let Some(line) = line else {
         a[..(w + 2) * c].fill(zp);
-        b[..(w + 2) * c].fill(zp);
+        if st == 2 {
+            b[..(w + 2) * c].fill(zp);
+        }
         return;
     };
     if st == 1 {
@@ -1036,19 +1030,16 @@ pub fn conv3x3(
         core::array::from_fn(|co| rq_lanes(layer, &|_| fb(co.min(cout - 1)), |_| co.min(cout - 1)));
     let out_q = Out::new(layer);
     let zp8 = zp as i8;
-    let mut rows = Rows {
-        a: [[zp8; MAX_ROW_BYTES + SLACK]; 3],
-        b: [[zp8; MAX_ROW_BYTES + SLACK]; 3],
-        tag: [isize::MIN; 3],
-    };
+    // Stride 1: three padded rows in the ring (no even/odd split, so no second buffer).
+    let mut rows = [[zp8; MAX_ROW_BYTES + SLACK]; 3];
+    let mut tag = [isize::MIN; 3];
     let row = s.w * cin;
     for oy in 0..os.h {
-        let Rows { a, b, tag } = &mut rows;
-        ring_update(oy, 1, s.h, tag, |r, iy| {
+        ring_update(oy, 1, s.h, &mut tag, |r, iy| {
             let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + row]);
-            stage(&mut a[r], &mut b[r], line, s.w, cin, 1, zp8);
+            stage(&mut rows[r], &mut [], line, s.w, cin, 1, zp8);
         });
-        let rs: [&[i8]; 3] = core::array::from_fn(|ky| &rows.a[(oy + ky) % 3][..]);
+        let rs: [&[i8]; 3] = core::array::from_fn(|ky| &rows[(oy + ky) % 3][..]);
         let orow = &mut out[oy * os.w * cout..(oy + 1) * os.w * cout];
         for (co, (wc, rc)) in wv.iter().zip(&rqs).take(cout).enumerate() {
             // Eight output pixels at a time (the last group repeats its last pixel), each a
