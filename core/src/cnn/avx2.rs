@@ -24,7 +24,7 @@
 //!
 //! Stack per call (host only; this module is not compiled for the Cortex-M7): the depthwise
 //! staging is sized to the row in three classes, at most ≈ 115 KiB for Kitti-width rows
-//! (three 8 KiB-lane `i32` pair rows plus two byte rows); the 3×3 head ≈ 60 KiB, the stem
+//! (three 8 KiB-lane `i32` pair rows plus two byte rows); the 3×3 head ≈ 35 KiB, the stem
 //! ≈ 10 KiB, pointwise ≈ 9 KiB. No buffer lives across calls.
 
 use safe_arch::*;
