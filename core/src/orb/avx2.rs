@@ -1,7 +1,15 @@
-//! The BRIEF blur ([`super::brief::blur_7x7`]) with explicit AVX2 instructions for x86-64 built
-//! with AVX2 (the host's x86-64-v3 build), through `safe_arch`; the same bytes as the portable
-//! kernel (its proptest against the direct 2D sum runs on whichever the build uses).
+//! The BRIEF blur ([`super::brief::blur_7x7`]) and the FAST block score
+//! ([`super::fast::score_row_blocks`]) with explicit AVX2 instructions for x86-64 built with AVX2
+//! (the host's x86-64-v3 build), through `safe_arch`; the same bytes as the portable kernels
+//! (the blur's proptest against the direct 2D sum runs on whichever the build uses; the FAST
+//! block has its own proptest against the portable block).
 //!
+//! **FAST**: one 32-pixel block in registers (the portable block's scratch rows, their
+//! aliasing checks and scalar fallbacks are gone); the compass test gives per lane the side(s)
+//! that can hold a corner, and when no lane can hold both, one pass scores every lane, the
+//! dark lanes through `sat((p ^ 255) − (c ^ 255)) = sat(c − p)`.
+//!
+//! **Blur**:
 //! - Horizontal pass, `u8 → u16`: `vpmaddubsw` of the row bytes against tap pairs, four per
 //!   parity (taps (0, 1), (2, 3), (4, 5), (6, –) from bases `x − 3, x − 1, x + 1, x + 3`, plus one
 //!   for the odd outputs): each pair sum is at most `255 · 103 < 2¹⁵`, so nothing saturates, and
@@ -179,4 +187,71 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
         }
     }
     true
+}
+
+// ------------------------------------------------------------------------------------------
+// FAST.
+
+/// The best 9-arc minimum per lane of `sat((p_k ^ f) − (c ^ f))` over the 16 circular arcs
+/// (`f = 0`: bright side, `f = 255`: dark side), by doubling windows as the portable kernel.
+#[inline(always)]
+fn arc_best(p: &[m256i; 16], c: m256i, f: m256i) -> m256i {
+    let cf = bitxor_m256i(c, f);
+    let d: [m256i; 16] =
+        core::array::from_fn(|k| sub_saturating_u8_m256i(bitxor_m256i(p[k], f), cf));
+    let m2: [m256i; 16] = core::array::from_fn(|k| min_u8_m256i(d[k], d[(k + 1) % 16]));
+    let m4: [m256i; 16] = core::array::from_fn(|k| min_u8_m256i(m2[k], m2[(k + 2) % 16]));
+    let mut best = zeroed_m256i();
+    for k in 0..16 {
+        let m9 = min_u8_m256i(min_u8_m256i(m4[k], m4[(k + 4) % 16]), d[(k + 8) % 16]);
+        best = max_u8_m256i(best, m9);
+    }
+    best
+}
+
+/// FAST scores of the 32 pixels at offsets `j..j + 32` of the row slices (`circle[k]`: circle
+/// pixel `k` of each, `centre`: the centres), as [`super::fast`]'s portable block: the score
+/// where it is at least `t`, else 0. Slices too short read as zeros, as there.
+#[inline]
+pub fn fast_block(circle: &[&[u8]; 16], centre: &[u8], j: usize, t: u8) -> [u8; 32] {
+    let p: [m256i; 16] = core::array::from_fn(|k| ld32(circle[k], j));
+    let c = ld32(centre, j);
+    let tv = set_splat_i8_m256i(t as i8);
+    let hi = add_saturating_u8_m256i(c, tv);
+    let lo = sub_saturating_u8_m256i(c, tv);
+    // Nonzero where the compass pixel is beyond `c ± t`; a pair test is the lane minimum.
+    let b: [m256i; 4] = core::array::from_fn(|i| sub_saturating_u8_m256i(p[4 * i], hi));
+    let d: [m256i; 4] = core::array::from_fn(|i| sub_saturating_u8_m256i(lo, p[4 * i]));
+    let pairs = |v: &[m256i; 4]| {
+        max_u8_m256i(
+            max_u8_m256i(min_u8_m256i(v[0], v[1]), min_u8_m256i(v[1], v[2])),
+            max_u8_m256i(min_u8_m256i(v[2], v[3]), min_u8_m256i(v[3], v[0])),
+        )
+    };
+    let zero = zeroed_m256i();
+    // 255 where the lane fails the bright (dark) compass test.
+    let not_bright = cmp_eq_mask_i8_m256i(pairs(&b), zero);
+    let not_dark = cmp_eq_mask_i8_m256i(pairs(&d), zero);
+    let nb = move_mask_i8_m256i(not_bright) as u32;
+    let nd = move_mask_i8_m256i(not_dark) as u32;
+    let (any_bright, any_dark) = (nb != u32::MAX, nd != u32::MAX);
+    if !any_bright && !any_dark {
+        return [0; 32];
+    }
+    let best = if nb | nd == u32::MAX {
+        // No lane can hold both sides: dark-only lanes flipped, one pass.
+        arc_best(&p, c, bitandnot_m256i(not_dark, not_bright))
+    } else {
+        let mut best = zero;
+        if any_bright {
+            best = arc_best(&p, c, zero);
+        }
+        if any_dark {
+            best = max_u8_m256i(best, arc_best(&p, c, set_splat_i8_m256i(-1)));
+        }
+        best
+    };
+    let s = sub_saturating_u8_m256i(best, set_splat_i8_m256i(1));
+    let keep = cmp_eq_mask_i8_m256i(max_u8_m256i(s, tv), s);
+    bitand_m256i(s, keep).into()
 }

@@ -7,12 +7,12 @@
 //! strictly greater than the scores of its 8 neighbours (non-corners score 0).
 //!
 //! Two kernels give the same bytes (tested, proptest): [`score_row_blocks`] (x86-64, AArch64)
-//! computes the score itself lane-wise over blocks of 32 pixels, autovectorised, after a
-//! compass-pixel rejection per block (a pixel is a corner at `t` exactly when its score is at
-//! least `t`); [`score_row_scalar`] (Cortex-M, and the reference) first rejects, branch-free
-//! over the row, pixels without a run of four on both the even and the odd circle pixels (any
-//! 9-arc contains both), then checks the 9-run exactly on 16-bit brightness masks and scores the
-//! corners only. Everything is integer arithmetic.
+//! computes the score itself lane-wise over blocks of 32 pixels (autovectorised; explicit AVX2
+//! on x86-64 builds with AVX2), after a compass-pixel rejection per block (a pixel is a corner
+//! at `t` exactly when its score is at least `t`); [`score_row_scalar`] (Cortex-M, and the
+//! reference) first rejects, branch-free over the row, pixels without a run of four on both the
+//! even and the odd circle pixels (any 9-arc contains both), then checks the 9-run exactly on
+//! 16-bit brightness masks and scores the corners only. Everything is integer arithmetic.
 
 use crate::image::ImageView;
 
@@ -101,8 +101,10 @@ pub fn score_row(img: &ImageView<'_>, y: usize, x0: usize, x1: usize, t: u8, out
 /// skipped (every 9-arc holds two of them); in the others the score runs lane-wise on the
 /// saturated differences `sat(p − c)` and `sat(c − p)` (bytes), arc minima by doubling windows
 /// (`m2 = min(d_k, d_k+1)`, `m4`, `m8`, `m9 = min(m8, d_k+8)`), the best arc per side, and
-/// lanes scoring below `t` are zeroed. The last partial block overlaps the one before it; rows
-/// shorter than a block use [`score_row_scalar`].
+/// lanes scoring below `t` are zeroed. x86-64 builds with AVX2 run the block in registers
+/// (`super::avx2::fast_block`, same bytes), where a lane needs only the side whose compass test
+/// it passed, so a block where no lane passed both runs one pass. The last partial block
+/// overlaps the one before it; rows shorter than a block use [`score_row_scalar`].
 pub fn score_row_blocks(
     img: &ImageView<'_>,
     y: usize,
@@ -126,18 +128,33 @@ pub fn score_row_blocks(
             .unwrap_or(&[])
     });
     let centre = rows[3].get(x0..).unwrap_or(&[]);
-    let mut scratch = Scratch {
-        d: [[0; BLOCK]; 16],
-        m2: [[0; BLOCK]; 16],
-        m4: [[0; BLOCK]; 16],
-    };
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    for_blocks(out, |j, o| {
+        *o = super::avx2::fast_block(&circle, centre, j, t)
+    });
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        let mut scratch = Scratch {
+            d: [[0; BLOCK]; 16],
+            m2: [[0; BLOCK]; 16],
+            m4: [[0; BLOCK]; 16],
+        };
+        for_blocks(out, |j, o| block(&circle, centre, j, t, &mut scratch, o));
+    }
+}
+
+/// Calls `f(j, out[j..j + BLOCK])` for blocks covering `out` (`out.len() ≥ BLOCK`); the last
+/// partial block overlaps the one before it.
+#[inline(always)]
+fn for_blocks(out: &mut [u8], mut f: impl FnMut(usize, &mut [u8; BLOCK])) {
+    let n = out.len();
     let mut start = 0usize;
     loop {
         if let Some(o) = out
             .get_mut(start..start + BLOCK)
             .and_then(|s| s.first_chunk_mut::<BLOCK>())
         {
-            block(&circle, centre, start, t, &mut scratch, o);
+            f(start, o);
         }
         if start + BLOCK >= n {
             break;
@@ -146,7 +163,10 @@ pub fn score_row_blocks(
     }
 }
 
-/// One block of [`score_row_blocks`] at offsets `j..j + BLOCK` of the row slices.
+/// One block of [`score_row_blocks`] at offsets `j..j + BLOCK` of the row slices, portable:
+/// the kernel of builds without AVX2 (x86-64 builds with AVX2 use `super::avx2::fast_block`,
+/// tested equal to this).
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
 #[inline]
 fn block(
     circle: &[&[u8]; 16],
@@ -216,6 +236,7 @@ fn block(
 
 /// Working arrays of [`block`], kept across the blocks of a row (written before they are read,
 /// so they are not cleared per block).
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
 struct Scratch {
     d: [[u8; BLOCK]; 16],
     m2: [[u8; BLOCK]; 16],
@@ -223,6 +244,7 @@ struct Scratch {
 }
 
 /// A block of lanes, lane `i` computed by `f(i)`.
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
 #[inline(always)]
 fn lanes(f: impl FnMut(usize) -> u8) -> [u8; BLOCK] {
     core::array::from_fn(f)
@@ -231,6 +253,7 @@ fn lanes(f: impl FnMut(usize) -> u8) -> [u8; BLOCK] {
 /// Per lane, the largest minimum of `d` over the 16 circular 9-arcs (`d[k..k + 9]`), by
 /// doubling windows: `m2 = min(d_k, d_k+1)`, `m4 = min(m2_k, m2_k+2)`, `m9 = min(m4_k, m4_k+4,
 /// d_k+8)`; `m2` and `m4` are working space.
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
 #[inline(always)]
 fn best_arc_min(
     d: &[[u8; BLOCK]; 16],
@@ -468,6 +491,52 @@ mod tests {
             blocks_match_scalar(&px, w, h, t, x0, x1);
             blocks_match_scalar(&px, w, h, t, lo, hi);
         }
+    }
+
+    /// The AVX2 block against the portable one on random 7-row windows: mixed textures and
+    /// thresholds, so one-pass blocks, both-sides blocks and rejected blocks all occur.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[test]
+    fn avx2_block_equals_portable() {
+        let w = 3 + BLOCK + 3 + 8;
+        let mut rng = crate::rng::Rng::new(7);
+        let mut kinds = [0usize; 3];
+        for case in 0..20_000 {
+            let contrast = (case % 9) as u32;
+            let px: Vec<u8> = (0..w * 7)
+                .map(|_| {
+                    let base = (rng.next_u32() >> 24) as u8 >> contrast.min(7);
+                    match rng.below(10) {
+                        0 => 255,
+                        1 => 0,
+                        2 => base.saturating_add(150),
+                        3 => base.saturating_sub(90),
+                        _ => base,
+                    }
+                })
+                .collect();
+            let t = 1 + (rng.next_u32() % 80) as u8;
+            let x0 = 3 + rng.below(8) as usize;
+            let rows: [&[u8]; 7] = core::array::from_fn(|k| &px[k * w..(k + 1) * w]);
+            let circle: [&[u8]; 16] = core::array::from_fn(|k| {
+                let (dx, dy) = CIRCLE[k];
+                &rows[(3 + dy) as usize][(x0 as isize + isize::from(dx)) as usize..]
+            });
+            let centre = &rows[3][x0..];
+            let mut scratch = Scratch {
+                d: [[0; BLOCK]; 16],
+                m2: [[0; BLOCK]; 16],
+                m4: [[0; BLOCK]; 16],
+            };
+            let mut want = [0u8; BLOCK];
+            block(&circle, centre, 0, t, &mut scratch, &mut want);
+            let got = super::super::avx2::fast_block(&circle, centre, 0, t);
+            assert_eq!(got, want, "case {case}, t {t}");
+            kinds[usize::from(want.iter().any(|&v| v > 0))
+                + usize::from(want.iter().filter(|&&v| v > 0).count() > 4)] += 1;
+        }
+        // Every kind of block occurred: no corner, a few, many.
+        assert!(kinds.iter().all(|&k| k > 100), "{kinds:?}");
     }
 
     #[test]
