@@ -197,10 +197,16 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
 #[inline(always)]
 fn arc_best(p: &[m256i; 16], c: m256i, f: m256i) -> m256i {
     let cf = bitxor_m256i(c, f);
-    let d: [m256i; 16] =
-        core::array::from_fn(|k| sub_saturating_u8_m256i(bitxor_m256i(p[k], f), cf));
-    let m2: [m256i; 16] = core::array::from_fn(|k| min_u8_m256i(d[k], d[(k + 1) % 16]));
-    let m4: [m256i; 16] = core::array::from_fn(|k| min_u8_m256i(m2[k], m2[(k + 2) % 16]));
+    let (mut d, mut m2, mut m4) = ([cf; 16], [cf; 16], [cf; 16]);
+    for k in 0..16 {
+        d[k] = sub_saturating_u8_m256i(bitxor_m256i(p[k], f), cf);
+    }
+    for k in 0..16 {
+        m2[k] = min_u8_m256i(d[k], d[(k + 1) % 16]);
+    }
+    for k in 0..16 {
+        m4[k] = min_u8_m256i(m2[k], m2[(k + 2) % 16]);
+    }
     let mut best = zeroed_m256i();
     for k in 0..16 {
         let m9 = min_u8_m256i(min_u8_m256i(m4[k], m4[(k + 4) % 16]), d[(k + 8) % 16]);
@@ -212,10 +218,13 @@ fn arc_best(p: &[m256i; 16], c: m256i, f: m256i) -> m256i {
 /// FAST scores of the 32 pixels at offsets `j..j + 32` of the row slices (`circle[k]`: circle
 /// pixel `k` of each, `centre`: the centres), as [`super::fast`]'s portable block: the score
 /// where it is at least `t`, else 0. Slices too short read as zeros, as there.
-#[inline]
+#[inline(always)]
 pub fn fast_block(circle: &[&[u8]; 16], centre: &[u8], j: usize, t: u8) -> [u8; 32] {
-    let p: [m256i; 16] = core::array::from_fn(|k| ld32(circle[k], j));
     let c = ld32(centre, j);
+    let mut p = [c; 16];
+    for (v, row) in p.iter_mut().zip(circle) {
+        *v = ld32(row, j);
+    }
     let tv = set_splat_i8_m256i(t as i8);
     let hi = add_saturating_u8_m256i(c, tv);
     let lo = sub_saturating_u8_m256i(c, tv);

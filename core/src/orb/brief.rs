@@ -477,15 +477,22 @@ pub fn describe(
     // The (2R + 1)² window around the keypoint copied once, then every sample is an index
     // into it that is in range by construction (|offset| < R): no per-sample bounds checks.
     // On targets without vector units (Cortex-M) the copy costs more than the checks saved.
-    let mut win = [0u8; S * S];
-    for (r, dst) in win.chunks_exact_mut(S).enumerate() {
+    // The window indices are computed first over the flat arrays (vectorises) and stored, then
+    // read back one per sample: cheaper than extracting them from vector registers; the
+    // power-of-two mask keeps the (already in-range) indices provably in the buffer.
+    const WIN: usize = (S * S).next_power_of_two();
+    let mut win = [0u8; WIN];
+    for (r, dst) in win[..S * S].chunks_exact_mut(S).enumerate() {
         let start = (y - R + r) * width + x - R;
         dst.copy_from_slice(&blurred[start..start + S]);
     }
+    let mut idx = [0u16; 512];
+    for ((o, &dx), &dy) in idx.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
+        *o = ((i16::from(dy) + R as i16) * S as i16 + (i16::from(dx) + R as i16)) as u16;
+    }
     let mut v = [0u8; 512];
-    for ((o, &dx), &dy) in v.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
-        let k = (i32::from(dy) + R as i32) * S as i32 + (i32::from(dx) + R as i32);
-        *o = win[k.clamp(0, (S * S - 1) as i32) as usize];
+    for (o, &k) in v.iter_mut().zip(idx.iter()) {
+        *o = win[usize::from(k) & (WIN - 1)];
     }
     pack_bits(&v)
 }
