@@ -1,9 +1,12 @@
 //! Costmap inference: the core's int8 runtime against tract's f32 inference of the same ONNX,
 //! one thread each, at the Qvga and Vga presets. Run: `cargo bench -p ivslam-host --bench costmap`.
 //!
-//! Criterion measures both; afterwards the same process times both again (interleaved, median of
-//! [`RATIO_RUNS`]) and prints the speed ratio, then a per-op breakdown of the int8 core (fast
-//! kernels; median per op over [`RATIO_RUNS`] runs, timed through `Model::run_observed`).
+//! Criterion measures both; afterwards the same process times both again, interleaved in
+//! [`RATIO_PAIRS`] pairs (int8 then tract, back to back), and prints the speed ratio three ways:
+//! the median of the per-pair ratios (robust to the machine's speed drifting during the run,
+//! which on the shared VM swings it by ±30 % between seconds), the ratio of the medians and the
+//! ratio of the minima; then a per-op breakdown of the int8 core (fast kernels; median per op
+//! over [`RATIO_RUNS`] runs, timed through `Model::run_observed`).
 //! `IVSLAM_BENCH_QUICK=1` skips the criterion part (ratio and breakdown only).
 
 use criterion::Criterion;
@@ -14,8 +17,10 @@ use ivslam_host::model::{self, float::FloatModel, graph};
 use std::hint::black_box;
 use std::time::Instant;
 
-/// Runs per side for the printed ratio.
+/// Runs of the per-op breakdown.
 const RATIO_RUNS: usize = 15;
+/// Interleaved (int8, tract) pairs for the printed ratio.
+const RATIO_PAIRS: usize = 201;
 /// Weight seed of the reference network.
 const SEED: u64 = 1;
 
@@ -91,7 +96,7 @@ fn main() {
     }
     c.final_summary();
 
-    println!("\nratio (median of {RATIO_RUNS} interleaved runs, one thread):");
+    println!("\nratio ({RATIO_PAIRS} interleaved pairs, one thread):");
     for k in &cases {
         let m = Model::parse(&k.blob).unwrap();
         let img = ImageView::packed(&k.pixels, k.w, k.h).unwrap();
@@ -99,25 +104,36 @@ fn main() {
         let mut out = vec![0u8; m.output_shape().len().unwrap()];
         let input = k.float.input(&k.pixels).unwrap();
         let cfg = Config::default();
-        let (mut ti, mut tf) = (Vec::new(), Vec::new());
-        for _ in 0..RATIO_RUNS {
+        let (mut ti, mut tf, mut r) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..RATIO_PAIRS {
             let t = Instant::now();
             m.run_into(&img, &mut arena, &mut out, &cfg).unwrap();
-            ti.push(t.elapsed().as_secs_f64());
+            let a = t.elapsed().as_secs_f64();
             let t = Instant::now();
             k.float.run_tensor(&input).unwrap();
-            tf.push(t.elapsed().as_secs_f64());
+            let b = t.elapsed().as_secs_f64();
+            ti.push(a);
+            tf.push(b);
+            r.push(b / a);
         }
+        let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+        let (ni, nf) = (min(&ti), min(&tf));
         let (mi, mf) = (median(ti), median(tf));
         println!(
-            "  {:5} {}x{} ({:.2} M MACs): int8 core {:.3} ms, tract f32 {:.3} ms, tract/int8 = {:.2}x",
+            "  {:5} {}x{} ({:.2} M MACs): int8 core {:.3} ms, tract f32 {:.3} ms (medians); \
+             tract/int8 = {:.2}x median of pair ratios, {:.2}x of medians, {:.2}x of minima \
+             ({:.3} / {:.3} ms)",
             k.name,
             k.w,
             k.h,
             k.macs as f64 / 1e6,
             mi * 1e3,
             mf * 1e3,
-            mf / mi
+            median(r),
+            mf / mi,
+            nf / ni,
+            nf * 1e3,
+            ni * 1e3,
         );
     }
     for k in &cases {

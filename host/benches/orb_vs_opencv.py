@@ -9,13 +9,15 @@ their ground-truth homographies, for both extractors with the same budget:
     of its match, over the same denominator.
 Speed: median time of one extraction (pyramid + keypoints + descriptors) on a 640x480 image at
 1000 features and a KITTI frame at 2000 features, one thread each (cv2.setNumThreads(1); our CLI
-is single-threaded), and the ratio ours / OpenCV.
+is single-threaded), in alternating rounds (ours, OpenCV, ours, ...) so that both sides see the
+same machine (the shared VM's speed drifts by tens of percent within a minute); printed: each
+side's best round, their ratio ours / OpenCV, and the median of the per-round ratios.
 
 Both extractors read the same grey PNGs (converted once with OpenCV). OpenCV runs with
 nfeatures = N, scaleFactor 1.2, nlevels 8, fastThreshold 20 (other settings default).
 
 Usage (from the repository root):
-    python3 host/benches/orb_vs_opencv.py [--data DIR] [--nfeatures 1000] [--repeat 30]
+    python3 host/benches/orb_vs_opencv.py [--data DIR] [--nfeatures 1000] [--repeat 30] [--rounds 5]
 The script creates its own virtualenv under target/bench-venv and installs opencv-python-headless
 and numpy there; it builds `ivslam` in release mode. Data: $IVSLAM_DATA or ../shared/data.
 """
@@ -164,6 +166,7 @@ def main():
     ap.add_argument("--data", help="data folder (default: $IVSLAM_DATA or ../shared/data)")
     ap.add_argument("--nfeatures", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=30, help="timing runs per image")
+    ap.add_argument("--rounds", type=int, default=5, help="alternating timing rounds per image")
     ap.add_argument("--skip-speed", action="store_true")
     args = ap.parse_args()
     cv2.setNumThreads(1)
@@ -201,26 +204,30 @@ def main():
     print(f"matching score ours/OpenCV: {m[2] / m[3]:.3f}   repeatability ours/OpenCV: {m[0] / m[1]:.3f}")
     if args.skip_speed:
         return
-    print(f"\nspeed: median of {args.repeat} runs, one thread each")
+    print(
+        f"\nspeed: median of {args.repeat} runs, one thread each, in {args.rounds} alternating rounds "
+        "(ours, OpenCV, ours, ...); best round per side, and the median of the per-round ratios"
+    )
     graf = cv2.imread(os.path.join(data, "oxford_affine", "graf", "img1.png"), cv2.IMREAD_GRAYSCALE)
     vga = np.ascontiguousarray(graf[80:560, 80:720])
     vga_png = os.path.join(tmp, "graf_640x480.png")
     cv2.imwrite(vga_png, vga)
     kitti_png = os.path.join(data, "kitti_seq1", "image_l", "000000.png")
     kitti = cv2.imread(kitti_png, cv2.IMREAD_GRAYSCALE)
-    print(f"{'image':<26}{'features':>9}{'ours ms':>9}{'OpenCV ms':>11}{'ratio':>7}")
+    print(f"{'image':<26}{'features':>9}{'ours ms':>9}{'OpenCV ms':>11}{'ratio':>7}{'per-round ratio':>17}")
     for name, png, g, nf in [
         ("graf crop 640x480", vga_png, vga, 1000),
         (f"KITTI {kitti.shape[1]}x{kitti.shape[0]}", kitti_png, kitti, 2000),
     ]:
         orb = cv2.ORB_create(nfeatures=nf, scaleFactor=1.2, nlevels=8, fastThreshold=20)
         orb.detectAndCompute(g, None)
-        t_cv = median_ms(lambda: orb.detectAndCompute(g, None), args.repeat)
-        _, _, t_ours = ours(exe, png, nf, args.repeat)
-        t_cv2 = median_ms(lambda: orb.detectAndCompute(g, None), args.repeat)
-        t_cv = min(t_cv, t_cv2)
-        print(f"{name:<26}{nf:>9}{t_ours:>9.2f}{t_cv:>11.2f}{t_ours / t_cv:>7.2f}")
-
+        t_ours, t_cv = [], []
+        for _ in range(args.rounds):
+            t_ours.append(ours(exe, png, nf, args.repeat)[2])
+            t_cv.append(median_ms(lambda: orb.detectAndCompute(g, None), args.repeat))
+        per_round = float(np.median([a / b for a, b in zip(t_ours, t_cv)]))
+        o, c = min(t_ours), min(t_cv)
+        print(f"{name:<26}{nf:>9}{o:>9.2f}{c:>11.2f}{o / c:>7.2f}{per_round:>17.2f}")
 
 if __name__ == "__main__":
     main()
