@@ -733,8 +733,13 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
         ls.fallback_skipped = scratch.deferred.iter().map(|w| w.count_ones()).sum();
     }
     let pool = &mut scratch.pool[..pooled];
-    pool.sort_unstable_by(by_strength);
     let n = budget.min(pooled);
+    // Only which candidates make the top `n` matters here (they are re-sorted below without
+    // their selection flags); `by_strength` is a total order, so partitioning picks exactly
+    // the set a full sort would.
+    if n > 0 && n < pooled {
+        pool.select_nth_unstable_by(n - 1, by_strength);
+    }
     let kept = &mut pool[..n];
     for c in kept.iter_mut() {
         c.selected = false;
@@ -799,8 +804,13 @@ fn pool_cell<const P: usize, const W: usize, const C: usize>(
         }
     }
     let cell = &mut scratch.cell[..found];
-    cell.sort_unstable_by(by_strength);
     let keep = found.min(n_cell.saturating_mul(1 + reserve));
+    // The best `keep` in order: partition first (`by_strength` is a total order, so the prefix
+    // equals a full sort's), then sort the prefix only.
+    if keep > 0 && keep < found {
+        cell.select_nth_unstable_by(keep - 1, by_strength);
+    }
+    cell[..keep].sort_unstable_by(by_strength);
     for (k, c) in cell[..keep].iter().enumerate() {
         if *pooled < C {
             scratch.pool[*pooled] = Candidate {
