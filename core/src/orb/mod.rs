@@ -921,6 +921,7 @@ fn detect_cell_in_band<const P: usize, const W: usize, const C: usize>(
 /// Strict 3×3 non-maximum suppression of one row: `rows` are the scores above, at and below
 /// it; index `i` in `cols` is level column `i + x_off` of level row `y`. Survivors are appended
 /// to `cell[*n..]` (responses = score + contrast/4096), in column order.
+#[inline(always)]
 fn nms_row(
     img: &ImageView<'_>,
     [up, mid, dn]: [&[u8]; 3],
