@@ -7,7 +7,8 @@
 //! **FAST**: one 32-pixel block in registers (the portable block's scratch rows, their
 //! aliasing checks and scalar fallbacks are gone); the compass test gives per lane the side(s)
 //! that can hold a corner, and when no lane can hold both, one pass scores every lane, the
-//! dark lanes through `sat((p ^ 255) − (c ^ 255)) = sat(c − p)`.
+//! dark lanes through `sat((p ^ 255) − (c ^ 255)) = sat(c − p)`; a pass builds its arc minima
+//! from 8-windows at even starts only (each lies in two 9-arcs).
 //!
 //! **Blur**:
 //! - Horizontal pass, `u8 → u16`: `vpmaddubsw` of the row bytes against tap pairs, four per
@@ -193,24 +194,36 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
 // FAST.
 
 /// The best 9-arc minimum per lane of `sat((p_k ^ f) − (c ^ f))` over the 16 circular arcs
-/// (`f = 0`: bright side, `f = 255`: dark side), by doubling windows as the portable kernel.
+/// (`f = 0`: bright side, `f = 255`: dark side). Each 8-window starting at an even `k` lies in
+/// two 9-arcs, `[k − 1, k + 7]` and `[k, k + 8]`, and those cover all 16 arcs, so windows are
+/// built at even starts only: `m2_k = min(d_k, d_k+1)`, `m4_k = min(m2_k, m2_k+2)`,
+/// `m8_k = min(m4_k, m4_k+4)` (8 each), then both arcs of each (72 operations after the
+/// differences, against 112 for the 16 arcs by doubling windows as the portable kernel).
 #[inline(always)]
 fn arc_best(p: &[m256i; 16], c: m256i, f: m256i) -> m256i {
     let cf = bitxor_m256i(c, f);
-    let (mut d, mut m2, mut m4) = ([cf; 16], [cf; 16], [cf; 16]);
+    let mut d = [cf; 16];
     for k in 0..16 {
         d[k] = sub_saturating_u8_m256i(bitxor_m256i(p[k], f), cf);
     }
-    for k in 0..16 {
-        m2[k] = min_u8_m256i(d[k], d[(k + 1) % 16]);
+    // Index i holds the window starting at k = 2i.
+    let mut m2 = [cf; 8];
+    for i in 0..8 {
+        m2[i] = min_u8_m256i(d[2 * i], d[2 * i + 1]);
     }
-    for k in 0..16 {
-        m4[k] = min_u8_m256i(m2[k], m2[(k + 2) % 16]);
+    let mut m4 = [cf; 8];
+    for i in 0..8 {
+        m4[i] = min_u8_m256i(m2[i], m2[(i + 1) % 8]);
     }
     let mut best = zeroed_m256i();
-    for k in 0..16 {
-        let m9 = min_u8_m256i(min_u8_m256i(m4[k], m4[(k + 4) % 16]), d[(k + 8) % 16]);
-        best = max_u8_m256i(best, m9);
+    for i in 0..8 {
+        let m8 = min_u8_m256i(m4[i], m4[(i + 2) % 8]);
+        let k = 2 * i;
+        let arcs = max_u8_m256i(
+            min_u8_m256i(m8, d[(k + 15) % 16]),
+            min_u8_m256i(m8, d[(k + 8) % 16]),
+        );
+        best = max_u8_m256i(best, arcs);
     }
     best
 }
