@@ -388,6 +388,20 @@ fn sad_scan(
     for (k, c) in cr.iter_mut().enumerate().take(nk) {
         *c = i16::from(right.get(u_r0 + k, v));
     }
+    // The window rows are scattered over two large images (keypoints come in strength order,
+    // not row order) and mostly miss the cache: request all of them first.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    for y in v - w..=v + w {
+        if let Some(a) = left.row(y).get(u_l - w) {
+            safe_arch::prefetch_t0(a);
+        }
+        if let Some(a) = right.row(y).get(u_r0 - w) {
+            safe_arch::prefetch_t0(a);
+        }
+        if let Some(a) = right.row(y).get(u_r0 - w + span - 1) {
+            safe_arch::prefetch_t0(a);
+        }
+    }
     let mut sad = [0u16; SAD_LANES];
     for y in v - w..=v + w {
         let mut lseg = [0u8; 2 * SAD_HALF_WINDOW + 1];
