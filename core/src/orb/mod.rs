@@ -1000,7 +1000,7 @@ fn nms_row(
 }
 
 /// Calls `f(i)` for every `i < lanes` with `flags[i] != 0`, in increasing order.
-#[inline]
+#[inline(always)]
 pub(crate) fn for_each_set_lane(flags: &[u8; 32], lanes: usize, mut f: impl FnMut(usize)) {
     for (w, word) in flags.chunks_exact(8).enumerate() {
         let mut bits = u64::from_le_bytes([
@@ -1026,7 +1026,7 @@ fn fold_or(b: &[u8; NMS_BLOCK]) -> [u8; 8] {
 const NMS_BLOCK: usize = 32; // bits of the u32 lane mask
 
 /// Appends the local maximum of score `v` at column `xx + x_off` of row `y` (if there is room).
-#[inline]
+#[inline(always)]
 fn nms_push(
     img: &ImageView<'_>,
     xx: usize,
