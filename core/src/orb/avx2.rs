@@ -40,29 +40,31 @@ fn ld32(s: &[u8], at: usize) -> m256i {
     }
 }
 
+
+/// 32 bytes of `w` from `at` (constant bounds inside the fixed window: no runtime check).
 #[inline(always)]
-fn ld16x16(s: &[u16], at: usize) -> m256i {
-    match s.get(at..at + 16).map(<&[u16; 16]>::try_from) {
-        Some(Ok(a)) => m256i::from(*a),
-        _ => zeroed_m256i(),
-    }
+fn win32<const N: usize>(w: &[u8; N], at: usize) -> m256i {
+    let mut a = [0u8; 32];
+    a.copy_from_slice(&w[at..at + 32]);
+    m256i::from(a)
 }
 
-/// Sixteen horizontal sums at `b, b + 2, …, b + 30` (taps as byte pairs `ws`).
+/// Sixteen horizontal sums at `x + o, x + o + 2, …, x + o + 30` (`o` 0 or 1) from the window
+/// `w = row[x − 3 .. x + 36]` (taps as byte pairs `ws`).
 #[inline(always)]
-fn hsum(row: &[u8], b: usize, ws: &[m256i; 4]) -> m256i {
-    let a = mul_u8i8_add_horizontal_saturating_m256i(ld32(row, b - 3), ws[0]);
-    let c = mul_u8i8_add_horizontal_saturating_m256i(ld32(row, b - 1), ws[1]);
-    let d = mul_u8i8_add_horizontal_saturating_m256i(ld32(row, b + 1), ws[2]);
-    let e = mul_u8i8_add_horizontal_saturating_m256i(ld32(row, b + 3), ws[3]);
+fn hsum(w: &[u8; 39], o: usize, ws: &[m256i; 4]) -> m256i {
+    let a = mul_u8i8_add_horizontal_saturating_m256i(win32(w, o), ws[0]);
+    let c = mul_u8i8_add_horizontal_saturating_m256i(win32(w, o + 2), ws[1]);
+    let d = mul_u8i8_add_horizontal_saturating_m256i(win32(w, o + 4), ws[2]);
+    let e = mul_u8i8_add_horizontal_saturating_m256i(win32(w, o + 6), ws[3]);
     add_i16_m256i(add_i16_m256i(a, c), add_i16_m256i(d, e))
 }
 
-/// Sixteen vertical outputs at `x` as `u16`, in order (unpack puts [0‥3, 8‥11] | [4‥7, 12‥15]
-/// in the lanes; the unsigned pack of the two halves restores the order).
+/// Sixteen vertical outputs from the seven rows' 16 lanes `v` as `u16`, in order (unpack puts
+/// [0‥3, 8‥11] | [4‥7, 12‥15] in the lanes; the unsigned pack of the two halves restores the
+/// order).
 #[inline(always)]
-fn vsum(r: &[&[u16]; 7], x: usize, ws: &[m256i; 4]) -> m256i {
-    let v: [m256i; 7] = core::array::from_fn(|k| ld16x16(r[k], x));
+fn vsum(v: [m256i; 7], ws: &[m256i; 4]) -> m256i {
     let c512 = set_splat_i16_m256i(512);
     let mut lo = zeroed_m256i();
     let mut hi = zeroed_m256i();
@@ -80,6 +82,23 @@ fn vsum(r: &[&[u16]; 7], x: usize, ws: &[m256i; 4]) -> m256i {
         );
     }
     pack_i32_to_u16_m256i(shr_imm_u32_m256i::<16>(lo), shr_imm_u32_m256i::<16>(hi))
+}
+
+/// The 32 `u16` of each row from `x` as two 16-lane vectors, one bounds check per row (`None`
+/// past a row's end).
+#[inline(always)]
+fn rows32(r: &[&[u16]; 7], x: usize) -> Option<([m256i; 7], [m256i; 7])> {
+    let mut lo = [zeroed_m256i(); 7];
+    let mut hi = [zeroed_m256i(); 7];
+    for k in 0..7 {
+        let s: &[u16; 32] = r[k].get(x..x + 32)?.try_into().ok()?;
+        let mut a = [0u16; 16];
+        a.copy_from_slice(&s[..16]);
+        lo[k] = m256i::from(a);
+        a.copy_from_slice(&s[16..]);
+        hi[k] = m256i::from(a);
+    }
+    Some((lo, hi))
 }
 
 /// One row's horizontal sums, biased: `out[x] = (Σ_k t_k · row[reflect(x + k − 3)]) ^ 0x8000`.
@@ -120,7 +139,11 @@ fn hpass(row: &[u8], out: &mut [u16]) {
         }
         // Even outputs x + 2i and odd outputs x + 2i + 1, interleaved back in order.
         let ws = [w01, w23, w45, w6];
-        let (e, o) = (hsum(row, x, &ws), hsum(row, x + 1, &ws));
+        // Unreachable `None`: x ≥ 3 and x ≤ w − 36.
+        let Some(win) = row.get(x - 3..x + 36).and_then(|s| <&[u8; 39]>::try_from(s).ok()) else {
+            break;
+        };
+        let (e, o) = (hsum(win, 0, &ws), hsum(win, 1, &ws));
         let lo = unpack_low_i16_m256i(e, o);
         let hi = unpack_high_i16_m256i(e, o);
         let v0 = bitxor_m256i(permute2z_m256i::<0x20>(lo, hi), bias);
@@ -170,12 +193,17 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
         let r: [&[u16]; 7] = core::array::from_fn(|k| {
             let sy = reflect(y as isize + k as isize - BLUR_RADIUS as isize, h);
             let slot = sy % 7;
-            &ring[slot * w..(slot + 1) * w]
+            // `[slot·w..][..w]`: every row's length is `w` by construction, so the per-block
+            // bounds checks of `rows32` fold into one.
+            &ring[slot * w..][..w]
         });
         let out = &mut dst[y * w..(y + 1) * w];
         let mut x = 0;
         loop {
-            let v = pack_i16_to_u8_m256i(vsum(&r, x, &ws), vsum(&r, x + 16, &ws));
+            let Some((lo, hi)) = rows32(&r, x) else {
+                break;
+            };
+            let v = pack_i16_to_u8_m256i(vsum(lo, &ws), vsum(hi, &ws));
             let v: [u8; 32] = shuffle_ai_i64_all_m256i::<0b11_01_10_00>(v).into();
             if let Some(d) = out.get_mut(x..x + 32) {
                 d.copy_from_slice(&v);
