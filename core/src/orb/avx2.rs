@@ -4,8 +4,9 @@
 //! (the blur's proptest against the direct 2D sum runs on whichever the build uses; the FAST
 //! block has its own proptest against the portable block).
 //!
-//! **FAST**: one 32-pixel block in registers (the portable block's scratch rows, their
-//! aliasing checks and scalar fallbacks are gone); the compass test gives per lane the side(s)
+//! **FAST**: one 32-pixel block in registers, each of its seven image rows read as one 38-byte
+//! window (one bounds check per row; the portable block's scratch rows, their aliasing checks
+//! and scalar fallbacks are gone); the compass test gives per lane the side(s)
 //! that can hold a corner, and when no lane can hold both, one pass scores every lane, the
 //! dark lanes through `sat((p ^ 255) − (c ^ 255)) = sat(c − p)`; a pass builds its arc minima
 //! from 8-windows at even starts only (each lies in two 9-arcs).
@@ -23,6 +24,7 @@
 use safe_arch::*;
 
 use super::brief::{reflect, BLUR_RADIUS, BLUR_TAPS};
+use super::fast::CIRCLE;
 use crate::image::ImageView;
 
 /// Narrowest row the vector passes take (one 32-pixel block plus the taps); narrower images
@@ -30,16 +32,6 @@ use crate::image::ImageView;
 pub const MIN_WIDTH: usize = 40;
 
 const BIAS: u16 = 0x8000;
-
-#[inline(always)]
-fn ld32(s: &[u8], at: usize) -> m256i {
-    match s.get(at..at + 32).map(<&[u8; 32]>::try_from) {
-        Some(Ok(a)) => m256i::from(*a),
-        // Unreachable: callers stay inside the row (checked by the block bounds).
-        _ => zeroed_m256i(),
-    }
-}
-
 
 /// 32 bytes of `w` from `at` (constant bounds inside the fixed window: no runtime check).
 #[inline(always)]
@@ -140,7 +132,10 @@ fn hpass(row: &[u8], out: &mut [u16]) {
         // Even outputs x + 2i and odd outputs x + 2i + 1, interleaved back in order.
         let ws = [w01, w23, w45, w6];
         // Unreachable `None`: x ≥ 3 and x ≤ w − 36.
-        let Some(win) = row.get(x - 3..x + 36).and_then(|s| <&[u8; 39]>::try_from(s).ok()) else {
+        let Some(win) = row
+            .get(x - 3..x + 36)
+            .and_then(|s| <&[u8; 39]>::try_from(s).ok())
+        else {
             break;
         };
         let (e, o) = (hsum(win, 0, &ws), hsum(win, 1, &ws));
@@ -256,16 +251,42 @@ fn arc_best(p: &[m256i; 16], c: m256i, f: m256i) -> m256i {
     best
 }
 
-/// FAST scores of the 32 pixels at offsets `j..j + 32` of the row slices (`circle[k]`: circle
-/// pixel `k` of each, `centre`: the centres), as [`super::fast`]'s portable block: the score
-/// where it is at least `t`, else 0. Slices too short read as zeros, as there.
+/// FAST scores of the 32 pixels at columns `j..j + 32` of `rows[3]`, where `rows` are the seven
+/// image rows around them, each starting 3 px left of column 0 (so pixel `j` of the centre row
+/// is `rows[3][j + 3]`), as [`super::fast`]'s portable block: the score where it is at least
+/// `t`, else 0. Each row is read as one 38-byte window (one bounds check per row); `None` if a
+/// row is too short.
 #[inline(always)]
-pub fn fast_block(circle: &[&[u8]; 16], centre: &[u8], j: usize, t: u8) -> [u8; 32] {
-    let c = ld32(centre, j);
-    let mut p = [c; 16];
-    for (v, row) in p.iter_mut().zip(circle) {
-        *v = ld32(row, j);
+pub fn fast_block(rows: &[&[u8]; 7], j: usize, t: u8) -> Option<[u8; 32]> {
+    let mut w: [&[u8; 38]; 7] = [&[0; 38]; 7];
+    for (wr, r) in w.iter_mut().zip(rows) {
+        *wr = r.get(j..j + 38)?.try_into().ok()?;
     }
+    // Circle pixel k = (dx, dy) of `CIRCLE` is window row 3 + dy at offset 3 + dx; spelled out
+    // so that every copy has constant bounds.
+    let c = win32(w[3], 3);
+    let p = [
+        win32(w[0], 3),
+        win32(w[0], 4),
+        win32(w[1], 5),
+        win32(w[2], 6),
+        win32(w[3], 6),
+        win32(w[4], 6),
+        win32(w[5], 5),
+        win32(w[6], 4),
+        win32(w[6], 3),
+        win32(w[6], 2),
+        win32(w[5], 1),
+        win32(w[4], 0),
+        win32(w[3], 0),
+        win32(w[2], 0),
+        win32(w[1], 1),
+        win32(w[0], 2),
+    ];
+    debug_assert!(CIRCLE
+        .iter()
+        .enumerate()
+        .all(|(k, &(dx, dy))| p[k] == win32(w[(3 + dy) as usize], (3 + dx) as usize)));
     let tv = set_splat_i8_m256i(t as i8);
     let hi = add_saturating_u8_m256i(c, tv);
     let lo = sub_saturating_u8_m256i(c, tv);
@@ -286,7 +307,7 @@ pub fn fast_block(circle: &[&[u8]; 16], centre: &[u8], j: usize, t: u8) -> [u8; 
     let nd = move_mask_i8_m256i(not_dark) as u32;
     let (any_bright, any_dark) = (nb != u32::MAX, nd != u32::MAX);
     if !any_bright && !any_dark {
-        return [0; 32];
+        return Some([0; 32]);
     }
     let best = if nb | nd == u32::MAX {
         // No lane can hold both sides: dark-only lanes flipped, one pass.
@@ -303,5 +324,5 @@ pub fn fast_block(circle: &[&[u8]; 16], centre: &[u8], j: usize, t: u8) -> [u8; 
     };
     let s = sub_saturating_u8_m256i(best, set_splat_i8_m256i(1));
     let keep = cmp_eq_mask_i8_m256i(max_u8_m256i(s, tv), s);
-    bitand_m256i(s, keep).into()
+    Some(bitand_m256i(s, keep).into())
 }

@@ -120,20 +120,28 @@ pub fn score_row_blocks(
     }
     let out = &mut out[..n];
     let rows: [&[u8]; 7] = core::array::from_fn(|k| img.row(y + k - FAST_RADIUS));
-    // Circle pixel `k` of column `x0 + j` is `circle[k][j]`; the centre is `centre[j]`.
-    let circle: [&[u8]; 16] = core::array::from_fn(|k| {
-        let (dx, dy) = CIRCLE[k];
-        let r = rows[(3 + dy) as usize];
-        r.get((x0 as isize + isize::from(dx)) as usize..)
-            .unwrap_or(&[])
-    });
-    let centre = rows[3].get(x0..).unwrap_or(&[]);
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    for_blocks(out, |j, o| {
-        *o = super::avx2::fast_block(&circle, centre, j, t)
-    });
+    {
+        // The seven rows from 3 px left of x0 to 3 px right of x1 − 1 (inside the image by the
+        // precondition), read by the AVX2 block one window per row.
+        let mut r7: [&[u8]; 7] = [&[]; 7];
+        for (d, r) in r7.iter_mut().zip(rows) {
+            *d = r.get(x0 - FAST_RADIUS..x0 + n + FAST_RADIUS).unwrap_or(&[]);
+        }
+        for_blocks(out, |j, o| {
+            *o = super::avx2::fast_block(&r7, j, t).unwrap_or([0; BLOCK])
+        });
+    }
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     {
+        // Circle pixel `k` of column `x0 + j` is `circle[k][j]`; the centre is `centre[j]`.
+        let circle: [&[u8]; 16] = core::array::from_fn(|k| {
+            let (dx, dy) = CIRCLE[k];
+            let r = rows[(3 + dy) as usize];
+            r.get((x0 as isize + isize::from(dx)) as usize..)
+                .unwrap_or(&[])
+        });
+        let centre = rows[3].get(x0..).unwrap_or(&[]);
         let mut scratch = Scratch {
             d: [[0; BLOCK]; 16],
             m2: [[0; BLOCK]; 16],
@@ -530,7 +538,8 @@ mod tests {
             };
             let mut want = [0u8; BLOCK];
             block(&circle, centre, 0, t, &mut scratch, &mut want);
-            let got = super::super::avx2::fast_block(&circle, centre, 0, t);
+            let r7: [&[u8]; 7] = core::array::from_fn(|k| &rows[k][x0 - 3..]);
+            let got = super::super::avx2::fast_block(&r7, 0, t).unwrap();
             assert_eq!(got, want, "case {case}, t {t}");
             kinds[usize::from(want.iter().any(|&v| v > 0))
                 + usize::from(want.iter().filter(|&&v| v > 0).count() > 4)] += 1;
