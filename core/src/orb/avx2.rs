@@ -194,10 +194,7 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
         });
         let out = &mut dst[y * w..(y + 1) * w];
         let mut x = 0;
-        loop {
-            let Some((lo, hi)) = rows32(&r, x) else {
-                break;
-            };
+        while let Some((lo, hi)) = rows32(&r, x) {
             let v = pack_i16_to_u8_m256i(vsum(lo, &ws), vsum(hi, &ws));
             let v: [u8; 32] = shuffle_ai_i64_all_m256i::<0b11_01_10_00>(v).into();
             if let Some(d) = out.get_mut(x..x + 32) {
