@@ -97,13 +97,17 @@ fn rows32(r: &[&[u16]; 7], x: usize) -> Option<([m256i; 7], [m256i; 7])> {
 fn hpass(row: &[u8], out: &mut [u16]) {
     let w = row.len();
     let t = BLUR_TAPS;
-    let scalar = |x: usize| {
-        let mut s = 0u32;
-        for (k, tap) in t.iter().enumerate() {
-            let xi = reflect(x as isize + k as isize - BLUR_RADIUS as isize, w);
-            s += u32::from(row[xi]) * tap;
+    // The 3 + 4 border outputs no block reaches, from reflected copies of the row ends.
+    let edge = |first: usize, out: &mut [u16]| {
+        let mut pad = [0u32; 10];
+        for (j, p) in pad.iter_mut().enumerate() {
+            let xi = reflect(first as isize + j as isize - BLUR_RADIUS as isize, w);
+            *p = row.get(xi).copied().map_or(0, u32::from);
         }
-        (s as u16) ^ BIAS
+        for (i, o) in out.iter_mut().enumerate() {
+            let s: u32 = t.iter().zip(&pad[i..]).map(|(tap, p)| tap * p).sum();
+            *o = (s as u16) ^ BIAS;
+        }
     };
     let pairs = |a: u32, b: u32| -> m256i {
         let p: [i8; 32] = core::array::from_fn(|i| if i % 2 == 0 { a as i8 } else { b as i8 });
@@ -116,8 +120,8 @@ fn hpass(row: &[u8], out: &mut [u16]) {
         pairs(t[6], 0),
     );
     let bias = set_splat_i16_m256i(BIAS as i16);
-    for (x, o) in out.iter_mut().enumerate().take(BLUR_RADIUS) {
-        *o = scalar(x);
+    if let Some(o) = out.get_mut(..BLUR_RADIUS) {
+        edge(0, o);
     }
     // Blocks of 32 outputs x .. x + 32 read row[x − 3 .. x + 36]; the last one overlaps the one
     // before it, the 4 outputs no block reaches are scalar.
@@ -152,8 +156,8 @@ fn hpass(row: &[u8], out: &mut [u16]) {
         }
         x += 32;
     }
-    for (xi, o) in out.iter_mut().enumerate().take(w).skip(w - 4) {
-        *o = scalar(xi);
+    if let Some(o) = out.get_mut(w - 4..w) {
+        edge(w - 4, o);
     }
 }
 
