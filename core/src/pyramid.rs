@@ -15,6 +15,9 @@
 
 use crate::image::{ImageError, ImageView};
 
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+mod avx2;
+
 /// Most pyramid levels any preset uses (ORB-SLAM2's default).
 pub const MAX_LEVELS: usize = 8;
 /// Widest image the core accepts (column tables of the resizer live on the stack).
@@ -387,7 +390,8 @@ pub fn resize_bilinear(src: &[u8], sw: usize, sh: usize, dst: &mut [u8], dw: usi
 /// [`resize_bilinear`] in two passes per destination row: the two source rows are blended
 /// vertically over the whole row (`u8 × 11-bit` weights, exact in `u32`; vectorises), then each
 /// destination pixel blends two of those sums horizontally (index tables masked to the buffer,
-/// so no bounds checks; AVX2 gathers). The bilinear form has no intermediate rounding, so
+/// so no bounds checks; on x86-64 with AVX2 eight outputs at a time from lane permutes of a
+/// 16-lane window, `avx2::hpass`). The bilinear form has no intermediate rounding, so
 /// blending vertically first gives exactly the scalar kernel's integers: the same bytes.
 pub fn resize_bilinear_rows(
     src: &[u8],
@@ -418,7 +422,8 @@ pub fn resize_bilinear_rows(
         xw1[x] = w as u32;
         xw0[x] = (COEF_ONE - w) as u32;
     }
-    let mut vsum = [0u32; MAX_IMAGE_WIDTH];
+    // Sixteen lanes of slack: the AVX2 pass reads 16-lane windows.
+    let mut vsum = [0u32; MAX_IMAGE_WIDTH + 16];
     for (y, out) in dst[..dw * dh].chunks_exact_mut(dw).enumerate() {
         let (iy, wy1) = coefficient(y, sh, ry);
         let iy1 = (iy + 1).min(sh - 1);
@@ -427,8 +432,22 @@ pub fn resize_bilinear_rows(
         for ((v, &a), &b) in vsum[..sw].iter_mut().zip(r0).zip(r1) {
             *v = u32::from(a) * wy0 + u32::from(b) * wy1;
         }
-        let it = out.iter_mut().zip(&xi0[..dw]).zip(&xi1[..dw]);
-        for (((o, &i0), &i1), (&w0, &w1)) in it.zip(xw0[..dw].iter().zip(&xw1[..dw])) {
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        let done = avx2::hpass(
+            &vsum,
+            (&xi0[..dw], &xi1[..dw]),
+            (&xw0[..dw], &xw1[..dw]),
+            out,
+            COEF_BITS,
+        );
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+        let done = 0;
+        let it = out[done..]
+            .iter_mut()
+            .zip(&xi0[done..dw])
+            .zip(&xi1[done..dw]);
+        let ws = xw0[done..dw].iter().zip(&xw1[done..dw]);
+        for (((o, &i0), &i1), (&w0, &w1)) in it.zip(ws) {
             let (a, b) = (vsum[i0 as usize & MASK], vsum[i1 as usize & MASK]);
             *o = ((a * w0 + b * w1 + (1 << (2 * COEF_BITS - 1))) >> (2 * COEF_BITS)) as u8;
         }
