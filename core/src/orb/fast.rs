@@ -451,6 +451,24 @@ mod tests {
         })
     }
 
+    /// Mixed test texture of `n` pixels: noise of amplitude `255 >> contrast` plus saturated,
+    /// brightened (and with `dark`, darkened) pixels, so corners, near-corners and flat blocks
+    /// all occur and the u8 bounds are tested.
+    fn texture(rng: &mut crate::rng::Rng, n: usize, contrast: u32, dark: bool) -> Vec<u8> {
+        (0..n)
+            .map(|_| {
+                let base = (rng.next_u32() >> 24) as u8 >> contrast.min(7);
+                match rng.below(if dark { 10 } else { 8 }) {
+                    0 => 255,
+                    1 => 0,
+                    2 => base.saturating_add(150),
+                    3 if dark => base.saturating_sub(90),
+                    _ => base,
+                }
+            })
+            .collect()
+    }
+
     /// Blocked and scalar row kernels give the same bytes on every row segment.
     fn blocks_match_scalar(px: &[u8], w: usize, h: usize, t: u8, x0: usize, x1: usize) {
         let img = ImageView::packed(px, w, h).unwrap();
@@ -478,19 +496,7 @@ mod tests {
             b in 0usize..1000,
         ) {
             let mut rng = crate::rng::Rng::new(seed);
-            // Mixed textures: noise of varying amplitude plus bright/dark blobs, so corners,
-            // near-corners and flat blocks all occur; saturated pixels test the u8 bounds.
-            let px: Vec<u8> = (0..w * h)
-                .map(|_| {
-                    let base = (rng.next_u32() >> 24) as u8 >> contrast.min(7);
-                    match rng.below(8) {
-                        0 => 255,
-                        1 => 0,
-                        2 => base.saturating_add(150),
-                        _ => base,
-                    }
-                })
-                .collect();
+            let px = texture(&mut rng, w * h, contrast, false);
             let (lo, hi) = (3, w - 3);
             let (mut x0, mut x1) = (lo + a % (hi - lo + 1), lo + b % (hi - lo + 1));
             if x0 > x1 {
@@ -510,19 +516,7 @@ mod tests {
         let mut rng = crate::rng::Rng::new(7);
         let mut kinds = [0usize; 3];
         for case in 0..20_000 {
-            let contrast = (case % 9) as u32;
-            let px: Vec<u8> = (0..w * 7)
-                .map(|_| {
-                    let base = (rng.next_u32() >> 24) as u8 >> contrast.min(7);
-                    match rng.below(10) {
-                        0 => 255,
-                        1 => 0,
-                        2 => base.saturating_add(150),
-                        3 => base.saturating_sub(90),
-                        _ => base,
-                    }
-                })
-                .collect();
+            let px = texture(&mut rng, w * 7, (case % 9) as u32, true);
             let t = 1 + (rng.next_u32() % 80) as u8;
             let x0 = 3 + rng.below(8) as usize;
             let rows: [&[u8]; 7] = core::array::from_fn(|k| &px[k * w..(k + 1) * w]);
