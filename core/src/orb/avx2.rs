@@ -252,6 +252,35 @@ fn arc_best(p: &[m256i; 16], c: m256i, f: m256i) -> m256i {
     best
 }
 
+/// Window row and byte offset of each circle pixel (`CIRCLE[k] = (dx, dy)` → `(3 + dy, 3 + dx)`),
+/// checked against `CIRCLE` at compile time.
+const WIN_AT: [(usize, usize); 16] = [
+    (0, 3),
+    (0, 4),
+    (1, 5),
+    (2, 6),
+    (3, 6),
+    (4, 6),
+    (5, 5),
+    (6, 4),
+    (6, 3),
+    (6, 2),
+    (5, 1),
+    (4, 0),
+    (3, 0),
+    (2, 0),
+    (1, 1),
+    (0, 2),
+];
+const _: () = {
+    let mut k = 0;
+    while k < 16 {
+        let (dx, dy) = CIRCLE[k];
+        assert!(WIN_AT[k].0 == (3 + dy) as usize && WIN_AT[k].1 == (3 + dx) as usize);
+        k += 1;
+    }
+};
+
 /// FAST scores of the 32 pixels at columns `j..j + 32` of `rows[3]`, where `rows` are the seven
 /// image rows around them, each starting 3 px left of column 0 (so pixel `j` of the centre row
 /// is `rows[3][j + 3]`), as [`super::fast`]'s portable block: the score where it is at least
@@ -263,31 +292,28 @@ pub fn fast_block(rows: &[&[u8]; 7], j: usize, t: u8) -> Option<[u8; 32]> {
     for (wr, r) in w.iter_mut().zip(rows) {
         *wr = r.get(j..j + 38)?.try_into().ok()?;
     }
-    // Circle pixel k = (dx, dy) of `CIRCLE` is window row 3 + dy at offset 3 + dx; spelled out
-    // so that every copy has constant bounds.
+    // Circle pixel k is window row `WIN_AT[k].0` at offset `WIN_AT[k].1`, spelled out with
+    // constant indices so that every copy has constant bounds.
     let c = win32(w[3], 3);
+    let at = |k: usize| win32(w[WIN_AT[k].0], WIN_AT[k].1);
     let p = [
-        win32(w[0], 3),
-        win32(w[0], 4),
-        win32(w[1], 5),
-        win32(w[2], 6),
-        win32(w[3], 6),
-        win32(w[4], 6),
-        win32(w[5], 5),
-        win32(w[6], 4),
-        win32(w[6], 3),
-        win32(w[6], 2),
-        win32(w[5], 1),
-        win32(w[4], 0),
-        win32(w[3], 0),
-        win32(w[2], 0),
-        win32(w[1], 1),
-        win32(w[0], 2),
+        at(0),
+        at(1),
+        at(2),
+        at(3),
+        at(4),
+        at(5),
+        at(6),
+        at(7),
+        at(8),
+        at(9),
+        at(10),
+        at(11),
+        at(12),
+        at(13),
+        at(14),
+        at(15),
     ];
-    debug_assert!(CIRCLE
-        .iter()
-        .enumerate()
-        .all(|(k, &(dx, dy))| p[k] == win32(w[(3 + dy) as usize], (3 + dx) as usize)));
     let tv = set_splat_i8_m256i(t as i8);
     let hi = add_saturating_u8_m256i(c, tv);
     let lo = sub_saturating_u8_m256i(c, tv);
