@@ -23,7 +23,7 @@
 
 use safe_arch::*;
 
-use super::brief::{reflect, BLUR_RADIUS, BLUR_TAPS};
+use super::brief::{reflect, ring_refill, ring_row, BLUR_RADIUS, BLUR_TAPS};
 use super::fast::CIRCLE;
 use crate::image::ImageView;
 
@@ -181,17 +181,11 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
     let (ring, _) = tmp.split_at_mut(w * 7);
     let mut loaded: [isize; 7] = [-1; 7];
     for y in 0..h {
-        for k in 0..7 {
-            let sy = reflect(y as isize + k as isize - BLUR_RADIUS as isize, h);
-            let slot = sy % 7;
-            if loaded[slot] != sy as isize {
-                hpass(src.row(sy), &mut ring[slot * w..(slot + 1) * w]);
-                loaded[slot] = sy as isize;
-            }
-        }
+        ring_refill(y, h, w, ring, &mut loaded, |sy, buf| {
+            hpass(src.row(sy), buf)
+        });
         let r: [&[u16]; 7] = core::array::from_fn(|k| {
-            let sy = reflect(y as isize + k as isize - BLUR_RADIUS as isize, h);
-            let slot = sy % 7;
+            let slot = ring_row(y, k, h).1;
             // `[slot·w..][..w]`: every row's length is `w` by construction, so the per-block
             // bounds checks of `rows32` fold into one.
             &ring[slot * w..][..w]

@@ -39,6 +39,37 @@ pub(crate) fn reflect(i: isize, n: usize) -> usize {
     r.clamp(0, n - 1) as usize
 }
 
+/// Source row of tap row `k` (0..7) for output row `y` of an `h`-row level, and its ring slot
+/// (`row mod 7`: the ring of 7 horizontally filtered rows both blur kernels keep).
+#[inline(always)]
+pub(crate) fn ring_row(y: usize, k: usize, h: usize) -> (usize, usize) {
+    let sy = reflect(y as isize + k as isize - BLUR_RADIUS as isize, h);
+    (sy, sy % 7)
+}
+
+/// Fills the ring slots of output row `y`'s seven source rows that do not hold them yet
+/// (`loaded[slot]` records the row in each slot), `hpass(row, slot_buffer)` filtering one row
+/// into its `w`-entry slot.
+#[inline(always)]
+pub(crate) fn ring_refill(
+    y: usize,
+    h: usize,
+    w: usize,
+    ring: &mut [u16],
+    loaded: &mut [isize; 7],
+    mut hpass: impl FnMut(usize, &mut [u16]),
+) {
+    for k in 0..7 {
+        let (sy, slot) = ring_row(y, k, h);
+        if loaded[slot] != sy as isize {
+            if let Some(buf) = ring.get_mut(slot * w..(slot + 1) * w) {
+                hpass(sy, buf);
+            }
+            loaded[slot] = sy as isize;
+        }
+    }
+}
+
 /// Blurs `src` into the packed buffer `dst` (`src.width() × src.height()` bytes) with the 7×7,
 /// σ = 2 integer Gaussian. `tmp` holds a ring of 7 rows of horizontal sums (≥ 7 × width
 /// entries; a sum is at most 255 × 256, so `u16` holds it exactly).
@@ -57,7 +88,7 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
     }
     let t = BLUR_TAPS;
     // Horizontal pass of one source row into `out` (sums of u8 × taps, ≤ 255·256).
-    let hpass = |y: usize, out: &mut [u16]| {
+    let mut hpass = |y: usize, out: &mut [u16]| {
         let row = src.row(y);
         // Border columns with reflection (every column when the row is narrower than the
         // kernel).
@@ -96,17 +127,9 @@ pub fn blur_7x7(src: &ImageView<'_>, dst: &mut [u8], tmp: &mut [u16]) -> bool {
     let (ring, _) = tmp.split_at_mut(w * 7);
     let mut loaded: [isize; 7] = [-1; 7];
     for y in 0..h {
-        for k in 0..7 {
-            let sy = reflect(y as isize + k as isize - BLUR_RADIUS as isize, h);
-            let slot = sy % 7;
-            if loaded[slot] != sy as isize {
-                hpass(sy, &mut ring[slot * w..(slot + 1) * w]);
-                loaded[slot] = sy as isize;
-            }
-        }
+        ring_refill(y, h, w, ring, &mut loaded, &mut hpass);
         let r = |k: usize| {
-            let sy = reflect(y as isize + k as isize - BLUR_RADIUS as isize, h);
-            let slot = sy % 7;
+            let slot = ring_row(y, k, h).1;
             &ring[slot * w..(slot + 1) * w]
         };
         let (r0, r1, r2, r3, r4, r5, r6) = (r(0), r(1), r(2), r(3), r(4), r(5), r(6));
