@@ -440,6 +440,23 @@ const fn pattern_coords(dim: usize) -> [f32; 512] {
 const PATTERN_XS: [f32; 512] = pattern_coords(0);
 const PATTERN_YS: [f32; 512] = pattern_coords(1);
 
+/// `(sin θ, cos θ)` of an angle in degrees, as every steering uses them.
+#[inline]
+fn sin_cos_deg(angle_deg: f32) -> (f32, f32) {
+    let a = angle_deg * (crate::math::PI_F32 / 180.0);
+    (crate::math::sin(a), crate::math::cos(a))
+}
+
+/// Pattern point `i` rotated by (`s`, `c`) = (sin θ, cos θ), rounded half to even.
+#[inline(always)]
+fn rotate(i: usize, s: f32, c: f32) -> (i32, i32) {
+    let (x, y) = (PATTERN_XS[i], PATTERN_YS[i]);
+    (
+        round_half_even(x * c - y * s),
+        round_half_even(x * s + y * c),
+    )
+}
+
 /// The pattern rotated by one angle: the offset of every point (bit `i` compares points `2i`
 /// and `2i + 1`).
 #[derive(Clone, Copy)]
@@ -451,15 +468,14 @@ pub struct RotatedPattern {
 impl RotatedPattern {
     /// The pattern rotated by `angle_deg` (degrees, counter-clockwise in image coordinates).
     pub fn new(angle_deg: f32) -> Self {
-        let a = angle_deg * (crate::math::PI_F32 / 180.0);
-        let (s, c) = (crate::math::sin(a), crate::math::cos(a));
+        let (s, c) = sin_cos_deg(angle_deg);
         let (mut dx, mut dy) = ([0i8; 512], [0i8; 512]);
         // Branch-free over flat arrays (vectorisable): |x|, |y| ≤ 13, so |rotated| ≤ 18.4 <
         // PATTERN_RADIUS and the i8 conversion is exact.
         for i in 0..512 {
-            let (x, y) = (PATTERN_XS[i], PATTERN_YS[i]);
-            dx[i] = round_half_even(x * c - y * s) as i8;
-            dy[i] = round_half_even(x * s + y * c) as i8;
+            let (rx, ry) = rotate(i, s, c);
+            dx[i] = rx as i8;
+            dy[i] = ry as i8;
         }
         Self { dx, dy }
     }
@@ -486,38 +502,100 @@ pub fn describe(
     y: usize,
     rot: &RotatedPattern,
 ) -> Descriptor {
+    if !windowed(blurred, width, x, y) {
+        return describe_checked(blurred, width, x, y, rot);
+    }
+    let mut idx = [0u16; 512];
+    for ((o, &dx), &dy) in idx.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
+        *o = window_index(i32::from(dx), i32::from(dy));
+    }
+    describe_window(blurred, width, x, y, &idx)
+}
+
+/// [`describe`] with the pattern rotated by `angle_deg`: the same bits as
+/// `describe(…, &RotatedPattern::new(angle_deg))`. Where the windowed path applies, the
+/// rotated points go straight to window indices (no `i8` offsets stored and re-read: the
+/// steering was 6 % of an extraction).
+pub fn describe_steered(
+    blurred: &[u8],
+    width: usize,
+    x: usize,
+    y: usize,
+    angle_deg: f32,
+) -> Descriptor {
+    if !windowed(blurred, width, x, y) {
+        return describe_checked(blurred, width, x, y, &RotatedPattern::new(angle_deg));
+    }
+    let (s, c) = sin_cos_deg(angle_deg);
+    let mut idx = [0u16; 512];
+    for (i, o) in idx.iter_mut().enumerate() {
+        let (dx, dy) = rotate(i, s, c);
+        *o = window_index(dx, dy);
+    }
+    describe_window(blurred, width, x, y, &idx)
+}
+
+/// Side of the window [`describe_window`] copies around a keypoint.
+const WINDOW_SIDE: usize = 2 * PATTERN_RADIUS + 1;
+/// The window buffer's length: a power of two, so masked indices are provably in it.
+const WINDOW_LEN: usize = (WINDOW_SIDE * WINDOW_SIDE).next_power_of_two();
+
+/// Whether the windowed path applies: a target with vector units (on Cortex-M the window copy
+/// costs more than the bounds checks it saves) and the whole window inside the level.
+#[inline]
+fn windowed(blurred: &[u8], width: usize, x: usize, y: usize) -> bool {
     const R: usize = PATTERN_RADIUS;
-    const S: usize = 2 * R + 1;
-    let inside = x >= R
+    crate::VECTOR_UNITS
+        && x >= R
         && y >= R
         && x + R < width
         && (y + R + 1)
             .checked_mul(width)
-            .is_some_and(|e| e <= blurred.len());
-    if !inside || !crate::VECTOR_UNITS {
-        return describe_checked(blurred, width, x, y, rot);
-    }
-    // The (2R + 1)² window around the keypoint copied once, then every sample is an index
-    // into it that is in range by construction (|offset| < R): no per-sample bounds checks.
-    // On targets without vector units (Cortex-M) the copy costs more than the checks saved.
-    // The window indices are computed first over the flat arrays (vectorises) and stored, then
-    // read back one per sample: cheaper than extracting them from vector registers; the
-    // power-of-two mask keeps the (already in-range) indices provably in the buffer.
-    const WIN: usize = (S * S).next_power_of_two();
+            .is_some_and(|e| e <= blurred.len())
+}
+
+/// Index into the keypoint's window of the sample at offset (`dx`, `dy`), `|dx|, |dy| ≤ R`.
+#[inline(always)]
+fn window_index(dx: i32, dy: i32) -> u16 {
+    const R: i32 = PATTERN_RADIUS as i32;
+    ((dy + R) * WINDOW_SIDE as i32 + dx + R) as u16
+}
+
+/// The descriptor from the `WINDOW_SIDE`² window around (`x`, `y`) (the caller checked
+/// [`windowed`]) and the window index of every pattern point.
+fn describe_window(
+    blurred: &[u8],
+    width: usize,
+    x: usize,
+    y: usize,
+    idx: &[u16; 512],
+) -> Descriptor {
+    const R: usize = PATTERN_RADIUS;
+    const S: usize = WINDOW_SIDE;
+    const WIN: usize = WINDOW_LEN;
+    // The window around the keypoint copied once, then every sample is an index into it that
+    // is in range by construction (|offset| < R): no per-sample bounds checks. The indices
+    // were computed first over flat arrays (vectorises) and stored, then read back one per
+    // sample: cheaper than extracting them from vector registers.
     let mut win = [0u8; WIN];
     for (r, dst) in win[..S * S].chunks_exact_mut(S).enumerate() {
         let start = (y - R + r) * width + x - R;
         dst.copy_from_slice(&blurred[start..start + S]);
     }
-    let mut idx = [0u16; 512];
-    for ((o, &dx), &dy) in idx.iter_mut().zip(rot.dx.iter()).zip(rot.dy.iter()) {
-        *o = ((i16::from(dy) + R as i16) * S as i16 + (i16::from(dx) + R as i16)) as u16;
+    // Each pair compared as it is read (scalar loads and a flag per bit): LLVM's vectorised
+    // form of "sample all 512, then compare" emulated the gather lane by lane, one serial
+    // chain of byte inserts per 16 samples.
+    let mut d = [0u8; 32];
+    for (byte, pairs) in d.iter_mut().zip(idx.chunks_exact(16)) {
+        let mut b = 0u8;
+        for bit in 0..8 {
+            let p = win[usize::from(pairs[2 * bit]) & (WIN - 1)];
+            let q = win[usize::from(pairs[2 * bit + 1]) & (WIN - 1)];
+            b |= u8::from(p < q) << bit;
+        }
+        *byte = b;
     }
-    let mut v = [0u8; 512];
-    for (o, &k) in v.iter_mut().zip(idx.iter()) {
-        *o = win[usize::from(k) & (WIN - 1)];
-    }
-    pack_bits(&v)
+    d
 }
 
 /// The comparison bits of the 256 sampled pairs `v[2i] < v[2i + 1]`.
@@ -611,7 +689,8 @@ mod tests {
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
         /// The windowed fast path reads the same samples as the checked one, at every
-        /// position (border ones take the checked path) and angle.
+        /// position (border ones take the checked path) and angle, and steering straight to
+        /// window indices gives the same bits as the stored rotated pattern.
         #[test]
         fn windowed_describe_equals_checked(
             w in 1usize..90,
@@ -624,10 +703,9 @@ mod tests {
             let rot = RotatedPattern::new(angle);
             for _ in 0..20 {
                 let (x, y) = (rng.below(w as u32 + 4) as usize, rng.below(h as u32 + 4) as usize);
-                proptest::prop_assert_eq!(
-                    describe(&img, w, x, y, &rot),
-                    describe_checked(&img, w, x, y, &rot)
-                );
+                let reference = describe_checked(&img, w, x, y, &rot);
+                proptest::prop_assert_eq!(describe(&img, w, x, y, &rot), reference);
+                proptest::prop_assert_eq!(describe_steered(&img, w, x, y, angle), reference);
             }
         }
         /// The blur equals the exact 2D sum on random sizes (rows narrower than the kernel

@@ -568,8 +568,7 @@ pub fn extract_into<
         for c in scratch.pool[..n].iter() {
             let (x, y) = (usize::from(c.x), usize::from(c.y));
             let angle = orientation::ic_angle_deg(&img, x, y);
-            let rot = brief::RotatedPattern::new(angle);
-            let desc = brief::describe(&scratch.blurred[..lw * lh], lw, x, y, &rot);
+            let desc = brief::describe_steered(&scratch.blurred[..lw * lh], lw, x, y, angle);
             let kp = Keypoint {
                 x: f32::from(c.x) * s,
                 y: f32::from(c.y) * s,
