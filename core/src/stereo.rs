@@ -373,7 +373,8 @@ const _: () = assert!(2 * SAD_HALF_WINDOW + SAD_LANES <= 2 * SAD_LANES);
 /// `Σ |(l − l_c) − (r − r_c)|` over the window, `l_c`, `r_c` the window centres (ORB-SLAM2's
 /// normalisation). Lane-wise over the shifts, so it vectorises; each term is ≤ 510 and a window
 /// has 121 of them, so `u16` holds the sums exactly. The caller keeps every window inside.
-fn sad_scan(
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
+fn sad_scan_lanes(
     left: &crate::image::ImageView<'_>,
     right: &crate::image::ImageView<'_>,
     u_l: usize,
@@ -387,20 +388,6 @@ fn sad_scan(
     let mut cr = [0i16; SAD_LANES];
     for (k, c) in cr.iter_mut().enumerate().take(nk) {
         *c = i16::from(right.get(u_r0 + k, v));
-    }
-    // The window rows are scattered over two large images (keypoints come in strength order,
-    // not row order) and mostly miss the cache: request all of them first.
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    for y in v - w..=v + w {
-        if let Some(a) = left.row(y).get(u_l - w) {
-            safe_arch::prefetch_t0(a);
-        }
-        if let Some(a) = right.row(y).get(u_r0 - w) {
-            safe_arch::prefetch_t0(a);
-        }
-        if let Some(a) = right.row(y).get(u_r0 - w + span - 1) {
-            safe_arch::prefetch_t0(a);
-        }
     }
     let mut sad = [0u16; SAD_LANES];
     for y in v - w..=v + w {
@@ -427,6 +414,13 @@ fn sad_scan(
     }
     sad
 }
+
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+mod avx2;
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+use avx2::sad_scan;
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+use sad_scan_lanes as sad_scan;
 
 #[cfg(test)]
 mod tests;

@@ -89,8 +89,9 @@ fn empty_and_mismatched_inputs_are_safe() {
 
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
-    /// The lane-wise SAD scan equals the per-window definition on random images, saturated
-    /// pixels included, at every shift.
+    /// The SAD scan the build uses (AVX2 on x86-64) and the portable lane-wise one equal the
+    /// per-window definition on random images, saturated pixels included, at every shift, with
+    /// windows near the right border (the AVX2 scan's zero-padded path) and away from it.
     #[test]
     fn sad_scan_equals_the_definition(seed in 0u64..u64::MAX, u_l in 5usize..35, v in 5usize..15, u_r0 in 5usize..25) {
         let (w, h) = (40usize, 20usize);
@@ -104,8 +105,10 @@ proptest::proptest! {
         let r: Vec<u8> = (0..w * h).map(&mut px).collect();
         let (li, ri) = (ImageView::packed(&l, w, h).unwrap(), ImageView::packed(&r, w, h).unwrap());
         let sads = sad_scan(&li, &ri, u_l, v, u_r0);
+        let lanes = sad_scan_lanes(&li, &ri, u_l, v, u_r0);
         let hw = SAD_HALF_WINDOW as isize;
-        for (k, &got) in sads.iter().enumerate().take(2 * SAD_SEARCH_RADIUS + 1) {
+        for (k, (&got, &portable)) in sads.iter().zip(&lanes).enumerate().take(2 * SAD_SEARCH_RADIUS + 1) {
+            proptest::prop_assert_eq!(got, portable, "shift {}", k);
             let cu = u_r0 + k;
             let (cl, cr) = (i32::from(li.get(u_l, v)), i32::from(ri.get(cu, v)));
             let mut sad = 0u32;
