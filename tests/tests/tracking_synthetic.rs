@@ -1,10 +1,12 @@
 //! Accuracy of the stereo tracker on the synthetic world (no external data needed).
 //!
-//! Clean test sequence 0 (a car on a street, first 150 frames ≈ 100 m): rendered at KITTI
-//! resolution with the Kitti preset, no failure and translational RPE over 10 m ≤ 1 %; rendered
-//! at QVGA with the Qvga preset (400 features, 4 window keyframes, 720 map points: what fits the
-//! MCU), no failure and RPE ≤ 2.5 % (a regression bound: QVGA's 228 px focal length and the
-//! small map cost accuracy). Challenging test
+//! The whole clean test split (streets 0, 2, 4 and rooms 1, 3, 5), first [`KITTI_SPLIT_FRAMES`]
+//! frames of each rendered at KITTI resolution with the Kitti preset: no failure and
+//! translational RPE ≤ 1 % on every sequence (10 m pairs on the streets, 1 m in the rooms).
+//! Clean test sequence 0 (a car on a street, first 150 frames ≈ 100 m) rendered at QVGA with the
+//! Qvga preset (400 features, 4 window keyframes, 720 map points: what fits the MCU): no failure
+//! and RPE ≤ 2.5 % (a regression bound: QVGA's 228 px focal length and the small map cost
+//! accuracy). Challenging test
 //! sequence 0 (first 100 frames): the baseline's failures, MDBF and RPE are printed (the figures
 //! the introspective mode must beat) and must be finite and repeat bit-for-bit.
 //!
@@ -71,23 +73,40 @@ fn run_with(
     s
 }
 
-#[test]
-fn clean_street_no_failure_and_rpe_within_1_percent() {
-    let dir = rendered(Suite::Clean, 0, 150, Resolution::Kitti);
-    let s = run(&dir, "kitti", "clean-kitti");
-    assert_eq!(s.failures, 0);
-    assert_eq!(s.posed, s.frames);
-    let m = s
-        .metrics
-        .as_ref()
-        .expect("synthetic sequences have ground truth");
-    assert_eq!(m.delta, 10.0);
-    assert!(m.rpe_trans_pct <= 1.0, "RPE {:.3} %", m.rpe_trans_pct);
+/// Frames of each clean test sequence replayed at KITTI resolution (≈ 0.3 s per stereo frame
+/// to render on 2 cores, so the six sequences cost ≈ 3 minutes of the suite).
+const KITTI_SPLIT_FRAMES: usize = 100;
 
+#[test]
+fn clean_test_split_at_kitti_resolution_within_1_percent() {
+    let mut rows = Vec::new();
+    for index in 0..synth::TEST_SEQUENCES {
+        let dir = rendered(Suite::Clean, index, KITTI_SPLIT_FRAMES, Resolution::Kitti);
+        let s = run_with(
+            &dir,
+            "kitti",
+            &format!("clean-kitti-{index}"),
+            Some(ivslam_host::eval::Delta::Meters(split_delta_m(index))),
+        );
+        rows.push(s);
+    }
+    eprintln!("Clean test split, first {KITTI_SPLIT_FRAMES} frames, 1241×376, kitti preset:");
+    print_split(&rows);
+    for (i, s) in rows.iter().enumerate() {
+        assert_eq!(s.failures, 0, "clean test {i} failed");
+        assert_eq!(s.posed, s.frames, "clean test {i}");
+        let rpe = s.metrics.as_ref().unwrap().rpe_trans_pct;
+        assert!(rpe <= 1.0, "clean test {i}: RPE {rpe:.3} % above 1 %");
+    }
+}
+
+#[test]
+fn clean_street_at_qvga_within_its_bound() {
     let dir = rendered(Suite::Clean, 0, 150, Resolution::Qvga);
     let q = run(&dir, "qvga", "clean-qvga");
     assert_eq!(q.failures, 0);
     let mq = q.metrics.as_ref().unwrap();
+    assert_eq!(mq.delta, 10.0);
     assert!(
         mq.rpe_trans_pct <= 2.5,
         "Qvga RPE {:.3} %",
@@ -124,7 +143,7 @@ const SPLIT_FRAMES: usize = 200;
 /// Regression bounds on the Qvga preset's translational RPE per clean test sequence, %: the
 /// figures measured on the first 200 frames (streets 10 m pairs, rooms 1 m pairs: 2.67, 3.25,
 /// 3.13, 1.82, 3.35, 2.45 % on 2026-12-12), plus 20 %.
-/// The ≤ 1 % target is met at KITTI resolution (`clean_street_no_failure_and_rpe_within_1_percent`);
+/// The ≤ 1 % target is met at KITTI resolution (`clean_test_split_at_kitti_resolution_within_1_percent`);
 /// QVGA's 228 px focal length and the MCU-sized map cost about 2×.
 const CLEAN_SPLIT_RPE_BOUND_PCT: [f64; 6] = [3.3, 3.9, 3.8, 2.2, 4.1, 3.0];
 
@@ -132,17 +151,30 @@ fn split_table(suite: Suite) -> Vec<Summary> {
     let mut rows = Vec::new();
     for index in 0..synth::TEST_SEQUENCES {
         let dir = rendered(suite, index, SPLIT_FRAMES, Resolution::Qvga);
-        // Streets: 10 m pairs (KITTI's shortest); rooms: 1 m pairs (EuRoC's protocol), fixed
-        // so that a prefix just under 5 m does not switch to frame pairs.
-        let delta = if index.is_multiple_of(2) { 10.0 } else { 1.0 };
         rows.push(run_with(
             &dir,
             "qvga",
             &format!("{suite:?}-split-{index}"),
-            Some(ivslam_host::eval::Delta::Meters(delta)),
+            Some(ivslam_host::eval::Delta::Meters(split_delta_m(index))),
         ));
     }
     eprintln!("{suite:?} test split, first {SPLIT_FRAMES} frames, qvga:");
+    print_split(&rows);
+    rows
+}
+
+/// RPE pair distance of test sequence `index`: streets 10 m (KITTI's shortest), rooms 1 m
+/// (EuRoC's protocol), fixed so that a prefix just under 5 m does not switch to frame pairs.
+fn split_delta_m(index: usize) -> f64 {
+    if index.is_multiple_of(2) {
+        10.0
+    } else {
+        1.0
+    }
+}
+
+/// The per-sequence table of a split run.
+fn print_split(rows: &[Summary]) {
     eprintln!("seq  frames posed fails  dist[m]  MDBF[m]  RPE_t[%]  ATE[m]");
     for (i, s) in rows.iter().enumerate() {
         let m = s
@@ -154,7 +186,6 @@ fn split_table(suite: Suite) -> Vec<Summary> {
             s.frames, s.posed, s.failures, m.length_m, m.mdbf_m, m.rpe_trans_pct, m.ape_se3_rmse_m
         );
     }
-    rows
 }
 
 #[test]
