@@ -125,6 +125,38 @@ fn residual(
     Some((r, j))
 }
 
+/// `h += Jᵀ J · w` on the upper triangle only and `b −= Jᵀ r · w`, with the operations of the
+/// full products (`(Jᵀ J)[r][c] = (J₀ᵣJ₀꜀ + J₁ᵣJ₁꜀) + J₂ᵣJ₂꜀`, then `· w`): the lower triangle
+/// would hold the same bits (products commute), so [`mirror_upper`] copies it once per
+/// iteration instead of 15 of the 36 entries being summed per observation.
+#[inline(always)]
+fn accumulate(
+    h: &mut Matrix6<f32>,
+    b: &mut Vector6<f32>,
+    j: &nalgebra::Matrix3x6<f32>,
+    res: &Vector3<f32>,
+    w: f32,
+) {
+    for c in 0..6 {
+        let (j0c, j1c, j2c) = (j[(0, c)], j[(1, c)], j[(2, c)]);
+        for r in 0..=c {
+            let jtj = j[(0, r)] * j0c + j[(1, r)] * j1c + j[(2, r)] * j2c;
+            h[(r, c)] += jtj * w;
+        }
+        b[c] -= (j0c * res.x + j1c * res.y + j2c * res.z) * w;
+    }
+}
+
+/// Copies the upper triangle of `h` into the lower one.
+#[inline]
+fn mirror_upper(h: &mut Matrix6<f32>) {
+    for c in 0..6 {
+        for r in c + 1..6 {
+            h[(r, c)] = h[(c, r)];
+        }
+    }
+}
+
 /// `e²` and the Huber cost/weight for one observation.
 #[inline]
 fn robust(e2: f32, delta: f32, robust: bool) -> (f32, f32) {
@@ -219,10 +251,9 @@ pub fn optimize_pose(
                 let d = crate::math::sqrt(o.gate()) * o.q;
                 let (_, w) = robust(e2, d, use_kernel);
                 let wi = w * o.inv_sigma2;
-                let jt = j.transpose();
-                h += jt * j * wi;
-                b -= jt * res * wi;
+                accumulate(&mut h, &mut b, &j, &res, wi);
             }
+            mirror_upper(&mut h);
             if lambda < 0.0 {
                 let mut m = 0.0f32;
                 for k in 0..6 {
