@@ -23,7 +23,7 @@
 
 use safe_arch::*;
 
-use super::brief::{reflect, ring_refill, ring_row, BLUR_RADIUS, BLUR_TAPS};
+use super::brief::{ring_refill, ring_row, BLUR_RADIUS, BLUR_TAPS};
 use super::fast::CIRCLE;
 use crate::image::ImageView;
 
@@ -97,51 +97,20 @@ fn rows32(r: &[&[u16]; 7], x: usize) -> Option<([m256i; 7], [m256i; 7])> {
 fn hpass(row: &[u8], out: &mut [u16]) {
     let w = row.len();
     let t = BLUR_TAPS;
-    // The 3 + 4 border outputs no block reaches, from reflected copies of the row ends.
-    let edge = |first: usize, out: &mut [u16]| {
-        let mut pad = [0u32; 10];
-        for (j, p) in pad.iter_mut().enumerate() {
-            let xi = reflect(first as isize + j as isize - BLUR_RADIUS as isize, w);
-            *p = row.get(xi).copied().map_or(0, u32::from);
-        }
-        for (i, o) in out.iter_mut().enumerate() {
-            let s: u32 = t.iter().zip(&pad[i..]).map(|(tap, p)| tap * p).sum();
-            *o = (s as u16) ^ BIAS;
-        }
-    };
     let pairs = |a: u32, b: u32| -> m256i {
         let p: [i8; 32] = core::array::from_fn(|i| if i % 2 == 0 { a as i8 } else { b as i8 });
         m256i::from(p)
     };
-    let (w01, w23, w45, w6) = (
+    let ws = [
         pairs(t[0], t[1]),
         pairs(t[2], t[3]),
         pairs(t[4], t[5]),
         pairs(t[6], 0),
-    );
+    ];
     let bias = set_splat_i16_m256i(BIAS as i16);
-    if let Some(o) = out.get_mut(..BLUR_RADIUS) {
-        edge(0, o);
-    }
-    // Blocks of 32 outputs x .. x + 32 read row[x − 3 .. x + 36]; the last one overlaps the one
-    // before it, the 4 outputs no block reaches are scalar.
-    let mut x = BLUR_RADIUS;
-    let last = w - 36;
-    let mut done = false;
-    while !done {
-        if x >= last {
-            x = last;
-            done = true;
-        }
-        // Even outputs x + 2i and odd outputs x + 2i + 1, interleaved back in order.
-        let ws = [w01, w23, w45, w6];
-        // Unreachable `None`: x ≥ 3 and x ≤ w − 36.
-        let Some(win) = row
-            .get(x - 3..x + 36)
-            .and_then(|s| <&[u8; 39]>::try_from(s).ok())
-        else {
-            break;
-        };
+    // Outputs x .. x + 32 from the window row[x − 3 .. x + 36]: even outputs x + 2i and odd
+    // outputs x + 2i + 1, interleaved back in order.
+    let block = |win: &[u8; 39], x: usize, out: &mut [u16]| {
         let (e, o) = (hsum(win, 0, &ws), hsum(win, 1, &ws));
         let lo = unpack_low_i16_m256i(e, o);
         let hi = unpack_high_i16_m256i(e, o);
@@ -154,11 +123,39 @@ fn hpass(row: &[u8], out: &mut [u16]) {
             d0.copy_from_slice(&a0);
             d1.copy_from_slice(&a1);
         }
+    };
+    // The first and the last block read past the row ends: their windows are copies with the
+    // reflected pixels in place (`reflect(−k) = k`, `reflect(w − 1 + k) = w − 1 − k`), so the
+    // border outputs come out of the same vector code. Unreachable `None`s: w ≥ MIN_WIDTH.
+    let (Some(head), Some(tail)) = (row.get(..36), row.get(w - 35..)) else {
+        return;
+    };
+    let mut win = [0u8; 39];
+    win[0] = row[3];
+    win[1] = row[2];
+    win[2] = row[1];
+    win[3..].copy_from_slice(head);
+    block(&win, 0, out);
+    // Interior blocks x = 32, 64, …; the last interior one is clamped to end where the tail
+    // block's window starts needing reflected pixels, and may overlap the one before it.
+    let mut x = 32;
+    let last = w - 36;
+    while x < w - 32 {
+        let xb = x.min(last);
+        if let Some(win) = row
+            .get(xb - 3..xb + 36)
+            .and_then(|s| <&[u8; 39]>::try_from(s).ok())
+        {
+            block(win, xb, out);
+        }
         x += 32;
     }
-    if let Some(o) = out.get_mut(w - 4..w) {
-        edge(w - 4, o);
-    }
+    win[..35].copy_from_slice(tail);
+    win[35] = row[w - 2];
+    win[36] = row[w - 3];
+    win[37] = row[w - 4];
+    win[38] = row[w - 5];
+    block(&win, w - 32, out);
 }
 
 /// [`super::brief::blur_7x7`] (same contract) for rows of at least [`MIN_WIDTH`] px.
