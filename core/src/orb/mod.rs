@@ -692,6 +692,7 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
             }
             let n_cell = n_cell_of(i, j, a, retried);
             selected += pool_cell(
+                img,
                 found,
                 n_cell,
                 cfg.reserve_per_selected,
@@ -716,6 +717,7 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
                 let found = detect_cell(img, rect, cfg.fast_min_threshold, scratch);
                 let n_cell = n_cell_of(i, j, 1.0, true);
                 pool_cell(
+                    img,
                     found,
                     n_cell,
                     cfg.reserve_per_selected,
@@ -777,11 +779,12 @@ fn first_threshold_cells<const P: usize, const W: usize, const C: usize>(
     }
 }
 
-/// Ranks the `found` corners in `scratch.cell` (× costmap quality) and moves the best
-/// `n_cell` (selected) and up to `RESERVE_PER_SELECTED · n_cell` more (reserve) into the pool.
+/// Ranks the `found` corners in `scratch.cell` (FAST score + circle contrast / 4096, × costmap
+/// quality) and moves the best `n_cell` (selected) and up to `RESERVE_PER_SELECTED · n_cell` more (reserve) into the pool.
 /// Returns how many were selected.
 #[allow(clippy::too_many_arguments)]
 fn pool_cell<const P: usize, const W: usize, const C: usize>(
+    img: &ImageView<'_>,
     found: usize,
     n_cell: usize,
     reserve: usize,
@@ -796,14 +799,35 @@ fn pool_cell<const P: usize, const W: usize, const C: usize>(
         return 0;
     }
     ls.corners += found as u32;
+    let keep = found.min(n_cell.saturating_mul(1 + reserve));
+    let mut cell = &mut scratch.cell[..found];
     if let Some(cm) = costmap {
-        for c in scratch.cell[..found].iter_mut() {
+        for c in cell.iter_mut() {
+            with_contrast(img, c);
             let q = quality(cm.sample(f32::from(c.x) * scale, f32::from(c.y) * scale));
             c.response *= q;
         }
+    } else if keep > 0 && keep < found {
+        // The contrast is a fraction below 1, so only the corners whose score reaches the
+        // `keep`-th best score can be kept: move those to the front and give only them their
+        // contrast (most NMS survivors of a textured cell are cut here).
+        cell.select_nth_unstable_by(keep - 1, |a, b| b.response.total_cmp(&a.response));
+        let boundary = cell[keep - 1].response;
+        let mut m = 0;
+        for i in 0..found {
+            if cell[i].response >= boundary {
+                cell.swap(m, i);
+                with_contrast(img, &mut cell[m]);
+                m += 1;
+            }
+        }
+        cell = &mut cell[..m];
+    } else {
+        for c in cell.iter_mut() {
+            with_contrast(img, c);
+        }
     }
-    let cell = &mut scratch.cell[..found];
-    let keep = found.min(n_cell.saturating_mul(1 + reserve));
+    let found = cell.len();
     // The best `keep` in order: partition first (`by_strength` is a total order, so the prefix
     // equals a full sort's), then sort the prefix only.
     if keep > 0 && keep < found {
@@ -825,7 +849,7 @@ fn pool_cell<const P: usize, const W: usize, const C: usize>(
 }
 
 /// FAST at threshold `t` with suppression in one cell; the corners land in `scratch.cell[..n]`
-/// (responses = score + contrast/4096) and `n` is returned.
+/// (responses = the FAST score, contrast not yet added) and `n` is returned.
 fn detect_cell<const P: usize, const W: usize, const C: usize>(
     img: &ImageView<'_>,
     (x0, y0, x1, y1): (usize, usize, usize, usize),
@@ -856,15 +880,7 @@ fn detect_cell<const P: usize, const W: usize, const C: usize>(
             &sc[yy * sw..(yy + 1) * sw],
             &sc[(yy + 1) * sw..(yy + 2) * sw],
         ];
-        nms_row(
-            img,
-            rows,
-            1..sw - 1,
-            sx0,
-            sy0 + yy,
-            &mut scratch.cell,
-            &mut n,
-        );
+        nms_row(rows, 1..sw - 1, sx0, sy0 + yy, &mut scratch.cell, &mut n);
     }
     n
 }
@@ -912,17 +928,16 @@ fn detect_cell_in_band<const P: usize, const W: usize, const C: usize>(
         ) else {
             break;
         };
-        nms_row(img, [up, mid, dn], x0..x1, 0, y, cell, &mut n);
+        nms_row([up, mid, dn], x0..x1, 0, y, cell, &mut n);
     }
     n
 }
 
 /// Strict 3×3 non-maximum suppression of one row: `rows` are the scores above, at and below
 /// it; index `i` in `cols` is level column `i + x_off` of level row `y`. Survivors are appended
-/// to `cell[*n..]` (responses = score + contrast/4096), in column order.
+/// to `cell[*n..]` (responses = the score; [`pool_cell`] adds the contrast), in column order.
 #[inline(always)]
 fn nms_row(
-    img: &ImageView<'_>,
     [up, mid, dn]: [&[u8]; 3],
     cols: core::ops::Range<usize>,
     x_off: usize,
@@ -974,7 +989,7 @@ fn nms_row(
         }
         for_each_set_lane(&keep, lanes, |i| {
             if let Some(&v) = c.get(i) {
-                nms_push(img, xx + i, x_off, y, v, cell, n);
+                nms_push(xx + i, x_off, y, v, cell, n);
             }
         });
         xx += NMS_BLOCK;
@@ -993,7 +1008,7 @@ fn nms_row(
             && v > dn[xx]
             && v > dn[xx + 1]
         {
-            nms_push(img, xx, x_off, y, v, cell, n);
+            nms_push(xx, x_off, y, v, cell, n);
         }
     }
 }
@@ -1027,7 +1042,6 @@ const NMS_BLOCK: usize = 32; // bits of the u32 lane mask
 /// Appends the local maximum of score `v` at column `xx + x_off` of row `y` (if there is room).
 #[inline(always)]
 fn nms_push(
-    img: &ImageView<'_>,
     xx: usize,
     x_off: usize,
     y: usize,
@@ -1039,15 +1053,23 @@ fn nms_push(
         return;
     }
     let x = x_off + xx;
-    // FAST score, ties ordered by circle contrast (< 1 in the fraction).
-    let contrast = fast::circle_contrast(img, x, y);
+    // The FAST score alone; [`pool_cell`] adds the circle-contrast tie-break where it can
+    // matter ([`with_contrast`]).
     cell[*n] = Candidate {
         x: x as u16,
         y: y as u16,
-        response: f32::from(v) + contrast as f32 * (1.0 / 4096.0),
+        response: f32::from(v),
         selected: false,
     };
     *n += 1;
+}
+
+/// The response of a corner whose `response` holds its FAST score: the score plus its circle
+/// contrast / 4096 (< 1, so it only orders equal scores).
+#[inline]
+fn with_contrast(img: &ImageView<'_>, c: &mut Candidate) {
+    let contrast = fast::circle_contrast(img, usize::from(c.x), usize::from(c.y));
+    c.response += contrast as f32 * (1.0 / 4096.0);
 }
 
 #[cfg(test)]
