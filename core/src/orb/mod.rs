@@ -807,10 +807,12 @@ fn pool_cell<const P: usize, const W: usize, const C: usize>(
             let q = quality(cm.sample(f32::from(c.x) * scale, f32::from(c.y) * scale));
             c.response *= q;
         }
-    } else if keep > 0 && keep < found {
+    } else if VECTOR_UNITS && keep > 0 && keep < found {
         // The contrast is a fraction below 1, so only the corners whose score reaches the
         // `keep`-th best score can be kept: move those to the front and give only them their
-        // contrast (most NMS survivors of a textured cell are cut here).
+        // contrast (most NMS survivors of a textured KITTI cell are cut here). Not on Cortex-M:
+        // at Qvga budgets few cells hold more corners than they keep, and the extra selection
+        // cost more instructions than it saved there.
         cell.select_nth_unstable_by(keep - 1, |a, b| b.response.total_cmp(&a.response));
         let boundary = cell[keep - 1].response;
         let mut m = 0;
