@@ -780,8 +780,8 @@ fn first_threshold_cells<const P: usize, const W: usize, const C: usize>(
 }
 
 /// Ranks the `found` corners in `scratch.cell` (FAST score + circle contrast / 4096, × costmap
-/// quality) and moves the best `n_cell` (selected) and up to `RESERVE_PER_SELECTED · n_cell` more (reserve) into the pool.
-/// Returns how many were selected.
+/// quality) and moves the best `n_cell` (selected) and up to `RESERVE_PER_SELECTED · n_cell`
+/// more (reserve) into the pool. Returns how many were selected.
 #[allow(clippy::too_many_arguments)]
 fn pool_cell<const P: usize, const W: usize, const C: usize>(
     img: &ImageView<'_>,
