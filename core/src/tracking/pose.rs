@@ -127,8 +127,9 @@ fn residual(
 
 /// `h += Jᵀ J · w` on the upper triangle only and `b −= Jᵀ r · w`, with the operations of the
 /// full products (`(Jᵀ J)[r][c] = (J₀ᵣJ₀꜀ + J₁ᵣJ₁꜀) + J₂ᵣJ₂꜀`, then `· w`): the lower triangle
-/// would hold the same bits (products commute), so [`mirror_upper`] copies it once per
-/// iteration instead of 15 of the 36 entries being summed per observation.
+/// would hold the same bits (products commute), so the caller copies it once per iteration
+/// (`fill_lower_triangle_with_upper_triangle`) instead of 15 of the 36 entries being summed
+/// per observation.
 #[inline(always)]
 fn accumulate(
     h: &mut Matrix6<f32>,
@@ -144,16 +145,6 @@ fn accumulate(
             h[(r, c)] += jtj * w;
         }
         b[c] -= (j0c * res.x + j1c * res.y + j2c * res.z) * w;
-    }
-}
-
-/// Copies the upper triangle of `h` into the lower one.
-#[inline]
-fn mirror_upper(h: &mut Matrix6<f32>) {
-    for c in 0..6 {
-        for r in c + 1..6 {
-            h[(r, c)] = h[(c, r)];
-        }
     }
 }
 
@@ -253,7 +244,7 @@ pub fn optimize_pose(
                 let wi = w * o.inv_sigma2;
                 accumulate(&mut h, &mut b, &j, &res, wi);
             }
-            mirror_upper(&mut h);
+            h.fill_lower_triangle_with_upper_triangle();
             if lambda < 0.0 {
                 let mut m = 0.0f32;
                 for k in 0..6 {
