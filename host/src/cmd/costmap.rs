@@ -2,9 +2,12 @@
 
 use crate::model;
 use anyhow::{Context, Result};
+use ivslam_core::cnn::Config;
 use ivslam_core::costmap::CostmapView;
+use ivslam_core::image::ImageView;
 use std::fmt::Write as _;
 use std::path::PathBuf;
+use std::time::Instant;
 
 /// Arguments of `ivslam costmap`.
 ///
@@ -23,6 +26,9 @@ pub struct Args {
     /// Write an overlay picture here: the image with cost shown in red (bilinear between cells).
     #[arg(long)]
     pub png: Option<PathBuf>,
+    /// Run the inference this many times and print the median time (one thread).
+    #[arg(long, default_value_t = 1)]
+    pub repeat: usize,
 }
 
 /// The grid as CSV text.
@@ -67,9 +73,25 @@ pub fn run(a: &Args) -> Result<()> {
         img.height,
         a.model.display()
     );
-    let (grid, gw) = model::run_int8(&blob, &img.pixels, mw, mh)
-        .with_context(|| format!("inference on {}", a.image.display()))?;
+    let view = ImageView::packed(&img.pixels, mw, mh).map_err(|e| anyhow::anyhow!("image: {e}"))?;
+    let mut arena = vec![0i8; m.arena_bytes()];
+    let g = m.output_shape();
+    let (mut grid, gw) = (vec![0u8; g.h * g.w], g.w);
+    let mut times = Vec::with_capacity(a.repeat.max(1));
+    for _ in 0..a.repeat.max(1) {
+        let t0 = Instant::now();
+        m.run_into(&view, &mut arena, &mut grid, &Config::default())
+            .map_err(|e| anyhow::anyhow!("inference on {}: {e}", a.image.display()))?;
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
     let gh = grid.len() / gw;
+    if a.repeat > 1 {
+        let n = times.len();
+        println!(
+            "median inference time: {:.3} ms over {n} runs",
+            crate::frontend::median_ms(&mut times)
+        );
+    }
     let mean = grid.iter().map(|&v| f64::from(v)).sum::<f64>() / grid.len() as f64;
     println!(
         "costmap {gw}x{gh} cells ({} MACs): mean cost {:.1}/255, min {}, max {}",
