@@ -287,19 +287,105 @@ struct Pw<'a> {
 impl Pw<'_> {
     /// Output blocks `b0 .. b0 + NB` of every pixel, `P` pixels per register tile; returns `NB`.
     fn run<const NB: usize, const P: usize>(&self, b0: usize, out: &mut [i8]) -> usize {
+        // The network's channel counts get a tile whose pair count is a constant: every index
+        // of the reduction is then fixed, with no bounds check or reloaded base in the loop.
+        match self.cin {
+            4 => self.run_k::<NB, P, 2>(b0, out),
+            8 => self.run_k::<NB, P, 4>(b0, out),
+            16 => self.run_k::<NB, P, 8>(b0, out),
+            32 => self.run_k::<NB, P, 16>(b0, out),
+            48 => self.run_k::<NB, P, 24>(b0, out),
+            64 => self.run_k::<NB, P, 32>(b0, out),
+            _ => self.run_any::<NB, P>(b0, out),
+        }
+        NB
+    }
+
+    /// [`Self::run`] for `cin = 2·KP`.
+    fn run_k<const NB: usize, const P: usize, const KP: usize>(&self, b0: usize, out: &mut [i8]) {
+        // The block's weights, contiguous: wb[k][j] = wv[k·nb + b0 + j].
+        let mut wb = [[zeroed_m256i(); NB]; KP];
+        for (k, wk) in wb.iter_mut().enumerate() {
+            let row = &self.wv[k * self.nb + b0..k * self.nb + b0 + NB];
+            wk.copy_from_slice(row);
+        }
+        let cin = 2 * KP;
+        let mut tiles = self.src.chunks_exact(P * cin);
+        let mut p0 = 0;
+        for t in tiles.by_ref() {
+            let q = self.tile_k::<NB, P, KP>(&wb, t, b0);
+            self.emit::<NB, P>(&q, b0, p0, out);
+            p0 += P;
+        }
+        for t in tiles.remainder().chunks_exact(cin) {
+            let q = self.tile_k::<NB, 1, KP>(&wb, t, b0);
+            self.emit::<NB, 1>(&q, b0, p0, out);
+            p0 += 1;
+        }
+    }
+
+    /// The requantised outputs of `P` pixels (`tile`: their `P · 2·KP` input bytes).
+    #[inline(always)]
+    fn tile_k<const NB: usize, const P: usize, const KP: usize>(
+        &self,
+        wb: &[[m256i; NB]; KP],
+        tile: &[i8],
+        b0: usize,
+    ) -> [[m256i; NB]; P] {
+        // The tile's bytes sign-extended are its pairs: pixel p's pair k is xs[p][k].
+        let mut xs = [[0i32; KP]; P];
+        {
+            let flat = xs.as_flattened_mut();
+            let (src16, rest) = tile.as_chunks::<16>();
+            let (dst, dst_rest) = flat.as_chunks_mut::<8>();
+            for (d, s) in dst.iter_mut().zip(src16) {
+                let d: &mut [i8; 32] = bytemuck::cast_mut(d);
+                store_unaligned_m256i(d, convert_to_i16_m256i_from_i8_m128i(m128i::from(*s)));
+            }
+            let (pairs, _) = rest.as_chunks::<2>();
+            for (d, v) in dst_rest.iter_mut().zip(pairs) {
+                *d = pair(i32::from(v[0]), i32::from(v[1]));
+            }
+        }
+        let mut acc = [[zeroed_m256i(); NB]; P];
+        for a in acc.iter_mut() {
+            for (j, v) in a.iter_mut().enumerate() {
+                *v = self.rq[b0 + j].fb;
+            }
+        }
+        for (k, wk) in wb.iter().enumerate() {
+            for (a, x) in acc.iter_mut().zip(&xs) {
+                let xv = set_splat_i32_m256i(x[k]);
+                for (v, &wj) in a.iter_mut().zip(wk) {
+                    *v = add_i32_m256i(*v, mul_i16_horizontal_add_m256i(xv, wj));
+                }
+            }
+        }
+        let mut q = [[zeroed_m256i(); NB]; P];
+        for (qp, a) in q.iter_mut().zip(&acc) {
+            for (j, v) in qp.iter_mut().enumerate() {
+                *v = rq(a[j], &self.rq[b0 + j]);
+            }
+        }
+        q
+    }
+
+    /// [`Self::run`] for any `cin` (pairs staged per tile, indexed at run time).
+    fn run_any<const NB: usize, const P: usize>(&self, b0: usize, out: &mut [i8]) {
         // The tile's input pairs, sign-extended: pixel p's pair k is xs[p·kp + k] (P ≤ 8).
         let mut xs = [[0i32; MAX_CHANNELS / 2]; 8];
         let n = self.src.len() / self.cin;
         let mut p0 = 0;
         while p0 + P <= n {
-            self.tile::<NB, P>(b0, p0, out, &mut xs);
+            let q = self.tile::<NB, P>(b0, p0, &mut xs);
+            self.emit::<NB, P>(&q, b0, p0, out);
             p0 += P;
         }
         while p0 < n {
-            self.tile::<NB, 1>(b0, p0, out, &mut xs);
+            let q = self.tile::<NB, 1>(b0, p0, &mut xs);
+            self.emit::<NB, 1>(&q, b0, p0, out);
             p0 += 1;
         }
-        NB
     }
 
     #[inline(always)]
@@ -307,9 +393,8 @@ impl Pw<'_> {
         &self,
         b0: usize,
         p0: usize,
-        out: &mut [i8],
         xs: &mut [[i32; MAX_CHANNELS / 2]; 8],
-    ) {
+    ) -> [[m256i; NB]; P] {
         let (cin, kp) = (self.cin, self.kp);
         // The tile's input pairs, sign-extended: pixel p's pair k is xs[p·kp + k].
         // Every pair read below is written first (the buffer lives across tiles).
@@ -363,6 +448,18 @@ impl Pw<'_> {
                 *v = rq(a[j], &self.rq[b0 + j]);
             }
         }
+        q
+    }
+
+    /// Packs and stores the requantised blocks `b0 .. b0 + NB` of pixels `p0 .. p0 + P`.
+    #[inline(always)]
+    fn emit<const NB: usize, const P: usize>(
+        &self,
+        q: &[[m256i; NB]; P],
+        b0: usize,
+        p0: usize,
+        out: &mut [i8],
+    ) {
         if NB == self.nb {
             // Whole pixels: the tile's outputs are contiguous, packed 32 bytes at a time.
             let q = q.as_flattened();
@@ -635,17 +732,21 @@ fn stage(a: &mut [i8], b: &mut [i8], line: Option<&[i8]>, w: usize, c: usize, st
         }
     } else if c.is_multiple_of(16) {
         // Whole 16-byte pieces (fixed-size moves, not a `memcpy` call per pixel).
+        // Pixel by pixel, so no index is divided by the pieces per pixel (a division per
+        // piece was most of a stride-2 layer's time).
         let (src16, _) = line.as_chunks::<16>();
         let k = c / 16;
         let (da, _) = a[c..c + no * c].as_chunks_mut::<16>();
-        for (j, d) in da.iter_mut().enumerate() {
-            let (px, part) = (j / k, j % k);
-            *d = src16[(2 * px + 1) * k + part];
+        for (d, s) in da.chunks_exact_mut(k).zip(src16.chunks_exact(2 * k)) {
+            for (d, s) in d.iter_mut().zip(&s[k..]) {
+                *d = *s;
+            }
         }
         let (db, _) = b[..ne * c].as_chunks_mut::<16>();
-        for (j, d) in db.iter_mut().enumerate() {
-            let (px, part) = (j / k, j % k);
-            *d = src16[2 * px * k + part];
+        for (d, s) in db.chunks_exact_mut(k).zip(src16.chunks(2 * k)) {
+            for (d, s) in d.iter_mut().zip(s) {
+                *d = *s;
+            }
         }
     } else {
         for j in 0..no {
@@ -1028,50 +1129,99 @@ pub fn conv3x3(
     };
     let rqs: [RqV; MAX_CONV_OUT] =
         core::array::from_fn(|co| rq_lanes(layer, &|_| fb(co.min(cout - 1)), |_| co.min(cout - 1)));
-    let out_q = Out::new(layer);
-    let zp8 = zp as i8;
-    // Stride 1: three padded rows in the ring (no even/odd split, so no second buffer).
-    let mut rows = [[zp8; MAX_ROW_BYTES + SLACK]; 3];
-    let mut tag = [isize::MIN; 3];
-    let row = s.w * cin;
-    for oy in 0..os.h {
-        ring_update(oy, 1, s.h, &mut tag, |r, iy| {
-            let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + row]);
-            stage(&mut rows[r], &mut [], line, s.w, cin, 1, zp8);
-        });
-        let rs: [&[i8]; 3] = core::array::from_fn(|ky| &rows[(oy + ky) % 3][..]);
-        let orow = &mut out[oy * os.w * cout..(oy + 1) * os.w * cout];
-        for (co, (wc, rc)) in wv.iter().zip(&rqs).take(cout).enumerate() {
-            // Eight output pixels at a time (the last group repeats its last pixel), each a
-            // dot product over its patch, reduced across lanes into one vector.
-            let mut ox0 = 0;
-            while ox0 < os.w {
-                let accs: [m256i; 8] = core::array::from_fn(|l| {
-                    let ox = (ox0 + l).min(os.w - 1);
-                    let mut acc = zeroed_m256i();
-                    for (r, wk) in rs.iter().zip(wc) {
-                        for (k, &wv) in wk[..nc].iter().enumerate() {
-                            let x = convert_to_i16_m256i_from_i8_m128i(ld128(r, ox * cin + 16 * k));
-                            acc = add_i32_m256i(acc, mul_i16_horizontal_add_m256i(x, wv));
+    let head = Head {
+        cin,
+        cout,
+        zp8: zp as i8,
+        wv: &wv,
+        rqs: &rqs,
+        out: Out::new(layer),
+    };
+    // The segment's chunk count as a constant for the network's heads (8 and 16 channels in),
+    // so each patch is read through one checked window and fixed offsets.
+    match nc {
+        1 => head.run::<1>(src, row_stride, s, os, out),
+        2 => head.run::<2>(src, row_stride, s, os, out),
+        3 => head.run::<3>(src, row_stride, s, os, out),
+        4 => head.run::<4>(src, row_stride, s, os, out),
+        _ => head.run::<MAX_SEG_CHUNKS>(src, row_stride, s, os, out),
+    }
+    Some(Ok(os))
+}
+
+/// A 3×3 head layer's prepared weights (`wv[co][ky][k]`), requantisation and input zero point.
+struct Head<'a> {
+    cin: usize,
+    cout: usize,
+    zp8: i8,
+    wv: &'a [[[m256i; MAX_SEG_CHUNKS]; 3]; MAX_CONV_OUT],
+    rqs: &'a [RqV; MAX_CONV_OUT],
+    out: Out,
+}
+
+impl Head<'_> {
+    /// The layer with `NC` 16-byte chunks per row segment; `NC = MAX_SEG_CHUNKS` takes any
+    /// count (read at run time). The last chunk's bytes past the segment have zero weights and
+    /// read staged bytes or the slack.
+    fn run<const NC: usize>(
+        &self,
+        src: &[i8],
+        row_stride: usize,
+        s: Shape,
+        os: Shape,
+        out: &mut [i8],
+    ) {
+        let (cin, cout, zp8) = (self.cin, self.cout, self.zp8);
+        // The segment's chunks: the constant, except in the catch-all instance.
+        let nc = if NC == MAX_SEG_CHUNKS {
+            (3 * cin).div_ceil(16)
+        } else {
+            NC
+        };
+        // Stride 1: three padded rows in the ring (no even/odd split, so no second buffer).
+        let mut rows = [[zp8; MAX_ROW_BYTES + SLACK]; 3];
+        let mut tag = [isize::MIN; 3];
+        let row = s.w * cin;
+        for oy in 0..os.h {
+            ring_update(oy, 1, s.h, &mut tag, |r, iy| {
+                let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + row]);
+                stage(&mut rows[r], &mut [], line, s.w, cin, 1, zp8);
+            });
+            let rs: [&[i8]; 3] = core::array::from_fn(|ky| &rows[(oy + ky) % 3][..]);
+            let orow = &mut out[oy * os.w * cout..(oy + 1) * os.w * cout];
+            for (co, (wc, rc)) in self.wv.iter().zip(self.rqs).take(cout).enumerate() {
+                let wc: [&[m256i]; 3] = core::array::from_fn(|ky| &wc[ky][..NC]);
+                // Eight output pixels at a time (the last group repeats its last pixel), each a
+                // dot product over its patch, reduced across lanes into one vector.
+                let mut ox0 = 0;
+                while ox0 < os.w {
+                    let mut accs = [zeroed_m256i(); 8];
+                    for (l, acc) in accs.iter_mut().enumerate() {
+                        let at = (ox0 + l).min(os.w - 1) * cin;
+                        for (r, wk) in rs.iter().zip(wc) {
+                            // One checked window per row; the chunks are fixed offsets in it.
+                            let (win, _) = r.get(at..at + 16 * nc).unwrap_or(&[]).as_chunks::<16>();
+                            for (x, &wv) in win.iter().zip(wk) {
+                                let x = convert_to_i16_m256i_from_i8_m128i(m128i::from(*x));
+                                *acc = add_i32_m256i(*acc, mul_i16_horizontal_add_m256i(x, wv));
+                            }
                         }
                     }
-                    acc
-                });
-                let q = rq(add_i32_m256i(hsum8(&accs), rc.fb), rc);
-                let v: [i8; 32] = out_q.pack4(q, q, q, q).into();
-                let n = (os.w - ox0).min(8);
-                if cout == 1 {
-                    orow[ox0..ox0 + n].copy_from_slice(&v[..n]);
-                } else {
-                    for (l, &b) in v[..n].iter().enumerate() {
-                        orow[(ox0 + l) * cout + co] = b;
+                    let q = rq(add_i32_m256i(hsum8(&accs), rc.fb), rc);
+                    let v: [i8; 32] = self.out.pack4(q, q, q, q).into();
+                    let n = (os.w - ox0).min(8);
+                    if cout == 1 {
+                        orow[ox0..ox0 + n].copy_from_slice(&v[..n]);
+                    } else {
+                        for (l, &b) in v[..n].iter().enumerate() {
+                            orow[(ox0 + l) * cout + co] = b;
+                        }
                     }
+                    ox0 += 8;
                 }
-                ox0 += 8;
             }
         }
     }
-    Some(Ok(os))
 }
 
 /// Lane `l` of the result is the sum of the eight lanes of `a[l]`.

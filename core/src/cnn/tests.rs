@@ -445,6 +445,72 @@ fn avx2_depthwise_wide_rows() {
     }
 }
 
+/// The AVX2 pointwise kernel at every input width it has a constant-pair-count tile for (and
+/// beside them), every output block split and pixel tails; the 3×3 head at every segment chunk
+/// count it has a constant instance for, and the catch-all. Exhaustive where the proptest samples.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[test]
+fn avx2_pointwise_and_head_every_tile() {
+    use super::avx2;
+    let mut rng = Rng::new(11);
+    let zp = 23i8;
+    for cin in [4usize, 8, 16, 32, 48, 64, 3, 6, 17] {
+        for cout in [8usize, 16, 24, 32, 40, 48, 64] {
+            for n in [1usize, 2, 3, 4, 5, 7, 9, 13] {
+                let shape = Shape::new(1, n, cin);
+                let src: Vec<i8> = rand_bytes(&mut rng, n * cin)
+                    .into_iter()
+                    .map(|b| b as i8)
+                    .collect();
+                let mut spec = conv_spec(&mut rng, tag::POINTWISE, 1, cin, cout, 1, zp);
+                let m = 1.0 / ((cin as f64).sqrt() * 200.0);
+                spec.channels = channel_table(&mut rng, cout, m * 0.5, m * 2.0, 2000);
+                let layer = Layer {
+                    weights: &spec.weights,
+                    channels: Channels::new(&spec.channels, cout).unwrap(),
+                    in_zp: i32::from(zp),
+                    out: spec.out,
+                    stride: 1,
+                };
+                let (mut a, mut b) = (vec![0i8; n * cout], vec![0i8; n * cout]);
+                ops::pointwise(&src, shape, &mut a, cout, &layer).unwrap();
+                avx2::pointwise(&src, shape, &mut b, cout, &layer)
+                    .expect("a network-sized pointwise layer")
+                    .unwrap();
+                assert_eq!(a, b, "pointwise {cin}->{cout}, {n} px");
+            }
+        }
+    }
+    // Segment chunks (3·cin bytes in 16s): 1, 2, 3, 4, and the catch-all at 5, 9 and 12.
+    for cin in [5usize, 8, 16, 20, 24, 48, 64] {
+        for cc in [1usize, 3, 8] {
+            for (h, w) in [(1usize, 1usize), (2, 7), (3, 9), (4, 17)] {
+                let shape = Shape::new(h, w, cin);
+                let src: Vec<i8> = rand_bytes(&mut rng, h * w * cin)
+                    .into_iter()
+                    .map(|b| b as i8)
+                    .collect();
+                let mut spec = conv_spec(&mut rng, tag::CONV3X3, 1, cin, cc, 1, zp);
+                let m = 1.0 / ((9.0 * cin as f64).sqrt() * 200.0);
+                spec.channels = channel_table(&mut rng, cc, m * 0.5, m * 2.0, 2000);
+                let layer = Layer {
+                    weights: &spec.weights,
+                    channels: Channels::new(&spec.channels, cc).unwrap(),
+                    in_zp: i32::from(zp),
+                    out: spec.out,
+                    stride: 1,
+                };
+                let (mut a, mut b) = (vec![0i8; h * w * cc], vec![0i8; h * w * cc]);
+                ops::conv3x3(&src, w * cin, shape, &mut a, cc, &layer).unwrap();
+                avx2::conv3x3(&src, w * cin, shape, &mut b, cc, &layer)
+                    .expect("a network-sized head")
+                    .unwrap();
+                assert_eq!(a, b, "head {cin}->{cc}, {h}x{w}");
+            }
+        }
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
