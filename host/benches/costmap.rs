@@ -159,7 +159,8 @@ fn breakdown(k: &Case) {
         .unwrap();
     }
     println!(
-        "\nper-op, int8 core fast kernels, {} (median of {RATIO_RUNS}):",
+        "\nper-op, int8 core fast kernels, {} (median of {RATIO_RUNS}; on x86-64 with AVX2 an add \
+         after a projection is fused into it, whose row then holds both):",
         k.name
     );
     let mut total = 0.0;

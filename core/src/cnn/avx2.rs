@@ -13,6 +13,9 @@
 //!   one tap paired with zero. Input rows are staged once into padded rows (the zero point in
 //!   the pad, so border pixels need no special case), split into even and odd columns for
 //!   stride 2, so the taps of consecutive outputs are contiguous;
+//! - **projection + residual add**: a pointwise layer whose output only feeds the in-place add
+//!   onto a skip input is run with the add applied to each packed 32-byte piece before it is
+//!   stored (over the skip input), so the projection is never written nor re-read;
 //! - **stem** (the one-channel `u8` image, four output channels): a lane holds an output pixel,
 //!   its pair two taps; the four channel vectors are transposed into `h × w × 4` bytes.
 //!
@@ -205,6 +208,37 @@ pub fn pointwise(
     cout: usize,
     layer: &Layer<'_>,
 ) -> Option<Result<Shape, KernelError>> {
+    pointwise_impl(src, s, out, cout, layer, None)
+}
+
+/// `add_in_place(acc, pointwise(src))` fused (the residual add of an inverted residual block,
+/// which the planner runs in place over its skip input `acc`): each 32-byte piece of the
+/// projection is added to `acc` in registers and stored there, and the projection itself is
+/// never written. The same bytes as [`ops::pointwise`] then [`ops::add_in_place`]`(acc, ·, q)`;
+/// `None` when either kernel is not covered (the caller then runs them apart).
+pub fn pointwise_add(
+    src: &[i8],
+    s: Shape,
+    acc: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+    q: &ops::AddQuant,
+) -> Option<Result<Shape, KernelError>> {
+    let k = AddV::new(q)?;
+    if acc.len() != s.h.checked_mul(s.w)?.checked_mul(cout)? {
+        return Some(Err(KernelError));
+    }
+    pointwise_impl(src, s, acc, cout, layer, Some(k))
+}
+
+fn pointwise_impl(
+    src: &[i8],
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+    res: Option<AddV>,
+) -> Option<Result<Shape, KernelError>> {
     let os = match ok(ops::check_pointwise(src.len(), s, out.len(), cout, layer)) {
         Ok(os) => os,
         Err(e) => return e,
@@ -247,6 +281,7 @@ pub fn pointwise(
     }
     let n = s.h * s.w;
     let g = Pw {
+        res,
         src: &src[..n * cin],
         cin,
         kp,
@@ -274,6 +309,9 @@ pub fn pointwise(
 }
 
 struct Pw<'a> {
+    /// The residual add fused into the stores, if any: `out` holds the skip input `a`, and each
+    /// piece `v` of the projection is stored as `a + v`.
+    res: Option<AddV>,
     src: &'a [i8],
     cin: usize,
     kp: usize,
@@ -473,7 +511,7 @@ impl Pw<'_> {
                     _ => self.out.pack4(q[j], q[j], q[j], q[j]),
                 };
                 let m = (q.len() - j).min(4);
-                store(out, base + 8 * j, 8 * m, v);
+                self.put(out, base + 8 * j, 8 * m, v);
                 j += m;
             }
             return;
@@ -489,8 +527,21 @@ impl Pw<'_> {
                     2 => self.out.pack4(q[j], q[j + 1], q[j], q[j + 1]),
                     _ => self.out.pack4(q[j], q[j], q[j], q[j]),
                 };
-                store(out, base + 8 * j, 8 * m, v);
+                self.put(out, base + 8 * j, 8 * m, v);
                 j += m;
+            }
+        }
+    }
+
+    /// Stores `n ≤ 32` output bytes at `out[at..]`; fused, adds them to the skip input there.
+    #[inline(always)]
+    fn put(&self, out: &mut [i8], at: usize, n: usize, v: m256i) {
+        match &self.res {
+            None => store(out, at, n, v),
+            Some(k) => {
+                let a = out.get(at..(at + 32).min(out.len())).unwrap_or(&[]);
+                let v = k.add32_onto(a, v);
+                store(out, at, n, v);
             }
         }
     }
@@ -1002,8 +1053,26 @@ impl AddV {
     /// 32 outputs of `x[..32] + y[..32]`.
     #[inline(always)]
     fn add32(&self, x: &[i8], y: &[i8]) -> m256i {
-        let (x0, x1) = (ld128(x, 0), ld128(x, 16));
-        let (y0, y1) = (ld128(y, 0), ld128(y, 16));
+        self.add32_of(ld128(x, 0), ld128(x, 16), ld128(y, 0), ld128(y, 16))
+    }
+
+    /// [`Self::add32`] of 32 bytes of `x` (fewer at its end: the lanes past it are computed
+    /// from zeros and not stored) and 32 bytes in a register.
+    #[inline(always)]
+    fn add32_onto(&self, x: &[i8], y: m256i) -> m256i {
+        let (x0, x1) = if x.len() >= 32 {
+            (ld128(x, 0), ld128(x, 16))
+        } else {
+            let mut t = [0i8; 32];
+            t[..x.len()].copy_from_slice(x);
+            (ld128(&t, 0), ld128(&t, 16))
+        };
+        let y: [i8; 32] = y.into();
+        self.add32_of(x0, x1, ld128(&y, 0), ld128(&y, 16))
+    }
+
+    #[inline(always)]
+    fn add32_of(&self, x0: m128i, x1: m128i, y0: m128i, y1: m128i) -> m256i {
         let h = |v: m128i| byte_shr_imm_u128_m128i::<8>(v);
         self.out.pack4(
             self.sum8(x0, y0),

@@ -370,6 +370,27 @@ pub fn pointwise(
     }
 }
 
+/// Whether [`pointwise_add`] has a kernel on this target (else it always declines).
+pub const FUSED_PROJECTION_ADD: bool = cfg!(all(target_arch = "x86_64", target_feature = "avx2"));
+
+/// `add_in_place(acc, pointwise(src))` as one pass where a fused kernel covers the layer
+/// (x86-64 with AVX2); `None` otherwise, and then nothing was written.
+#[allow(unused_variables)]
+pub fn pointwise_add(
+    src: &[i8],
+    s: Shape,
+    acc: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+    q: &ops::AddQuant,
+) -> Option<Result<Shape, KernelError>> {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if let Some(r) = super::avx2::pointwise_add(src, s, acc, cout, layer, q) {
+        return Some(r);
+    }
+    None
+}
+
 /// [`ops::add`], fast ([`wide::add`] where [`wide::ENABLED`]).
 pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]

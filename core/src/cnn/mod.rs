@@ -459,7 +459,9 @@ impl<'a> Model<'a> {
     }
 
     /// [`Self::run_into`], calling `after_op(i)` once op `i` has run (a profiler's hook: the
-    /// host benchmark timestamps each op with it; the core itself never reads a clock).
+    /// host benchmark timestamps each op with it; the core itself never reads a clock). A
+    /// residual add fused into the projection before it (fast kernels on x86-64 with AVX2) is
+    /// reported right after that projection, which then carries both ops' time.
     pub fn run_observed(
         &self,
         image: &ImageView<'_>,
@@ -486,7 +488,13 @@ impl<'a> Model<'a> {
         }
         let fast = config.kernels == Kernels::Fast;
         let kerr = |i: usize| shape_err(i, "kernel rejected its buffers");
+        // Set when op `i` also computed op `i + 1` (a residual add fused into its projection).
+        let mut fused = false;
         for (i, op) in self.ops.iter().enumerate() {
+            if core::mem::take(&mut fused) {
+                after_op(i);
+                continue;
+            }
             let t_out = i + 1;
             let (o_off, o_end) = self.range(t_out);
             match op {
@@ -528,6 +536,32 @@ impl<'a> Model<'a> {
                 Op::Pointwise { input, cout, layer } => {
                     let t = usize::from(*input);
                     let s = self.shapes[t];
+                    // The next op adds this output to a skip input in place, and nothing else
+                    // reads it: one pass if a fused kernel covers it (same bytes as the two ops
+                    // in turn; the projection itself is then never written).
+                    let fuse = fast && fast::FUSED_PROJECTION_ADD;
+                    if let (true, Some(Op::Add { a, b, quant })) = (fuse, self.ops.get(i + 1)) {
+                        let ta = usize::from(*a);
+                        let read_later = (self.ops.get(i + 2..).unwrap_or(&[]).iter())
+                            .any(|o| op_inputs(o).contains(&Some(t_out as u8)));
+                        if usize::from(*b) == t_out
+                            && ta != t_out
+                            && !read_later
+                            && self.range(ta) == self.range(t_out + 1)
+                        {
+                            if let Some((src, acc)) = self.split(arena, t, ta) {
+                                let cout = usize::from(*cout);
+                                if let Some(r) =
+                                    fast::pointwise_add(src, s, acc, cout, layer, quant)
+                                {
+                                    r.map_err(|_| kerr(i))?;
+                                    fused = true;
+                                    after_op(i);
+                                    continue;
+                                }
+                            }
+                        }
+                    }
                     let (src, dst) = self.split(arena, t, t_out).ok_or_else(|| kerr(i))?;
                     if fast {
                         fast::pointwise(src, s, dst, usize::from(*cout), layer)

@@ -446,7 +446,8 @@ fn avx2_depthwise_wide_rows() {
 }
 
 /// The AVX2 pointwise kernel at every input width it has a constant-pair-count tile for (and
-/// beside them), every output block split and pixel tails; the 3×3 head at every segment chunk
+/// beside them), every output block split and pixel tails, alone and fused with the residual
+/// add; the 3×3 head at every segment chunk
 /// count it has a constant instance for, and the catch-all. Exhaustive where the proptest samples.
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 #[test]
@@ -478,6 +479,19 @@ fn avx2_pointwise_and_head_every_tile() {
                     .expect("a network-sized pointwise layer")
                     .unwrap();
                 assert_eq!(a, b, "pointwise {cin}->{cout}, {n} px");
+                // Fused with the residual add onto a skip input (in place, as the planner runs it).
+                let skip: Vec<i8> = rand_bytes(&mut rng, n * cout)
+                    .into_iter()
+                    .map(|b| b as i8)
+                    .collect();
+                let q = add_quant(&mut rng, -9, spec.out.zero_point);
+                let mut want = skip.clone();
+                ops::add_in_place(&mut want, &a, &q).unwrap();
+                let mut got = skip.clone();
+                avx2::pointwise_add(&src, shape, &mut got, cout, &layer, &q)
+                    .expect("a network-sized fused projection")
+                    .unwrap();
+                assert_eq!(want, got, "pointwise+add {cin}->{cout}, {n} px");
             }
         }
     }
