@@ -6,7 +6,11 @@
 //! multiply-accumulates per nanosecond; no criterion (a few seconds).
 //! Run: `cargo bench -p ivslam-host --bench mac_ports`.
 
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2", target_feature = "fma"))]
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx2",
+    target_feature = "fma"
+))]
 fn main() {
     use safe_arch::*;
     use std::hint::black_box;
@@ -68,17 +72,27 @@ fn main() {
         black_box(a);
     });
     println!("ns per instruction, {CHAINS} independent chains, best of 5:");
-    println!("  vpmaddwd             {madd:.3}   ({:.1} int16 MACs/ns)", 16.0 / madd);
+    println!(
+        "  vpmaddwd             {madd:.3}   ({:.1} int16 MACs/ns)",
+        16.0 / madd
+    );
     println!("  vpmuludq             {muludq:.3}");
     println!("  vpmaddwd + vpmuludq  {mixed:.3}   (interleaved; ≈ either alone: one port)");
-    println!("  vfmadd231ps          {fma:.3}   ({:.1} f32 MACs/ns)", 8.0 / fma);
+    println!(
+        "  vfmadd231ps          {fma:.3}   ({:.1} f32 MACs/ns)",
+        8.0 / fma
+    );
     println!(
         "peak MAC rate int8 (vpmaddwd) / f32 (FMA): {:.2}",
         (16.0 / madd) / (8.0 / fma)
     );
 }
 
-#[cfg(not(all(target_arch = "x86_64", target_feature = "avx2", target_feature = "fma")))]
+#[cfg(not(all(
+    target_arch = "x86_64",
+    target_feature = "avx2",
+    target_feature = "fma"
+)))]
 fn main() {
     println!("mac_ports: x86-64 with AVX2 and FMA only (this build has neither); nothing measured");
 }
