@@ -246,6 +246,23 @@ fn cli_export_verify_and_costmap() {
         .all(|r| r.split(',').count() == 40 && r.split(',').all(|v| v.parse::<u8>().is_ok())));
     let pic = image::open(&png).unwrap();
     assert_eq!((pic.width(), pic.height()), (320, 240));
+    // `--repeat`: the median time is printed, and repeated runs write the same grid.
+    let csv3 = dir.path().join("c3.csv");
+    let out = ivslam()
+        .args(["costmap", "--repeat", "3", "--model"])
+        .arg(&ivq)
+        .arg("--image")
+        .arg(repo_root().join("tests/data/pattern_qvga.pgm"))
+        .arg("--out")
+        .arg(&csv3)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains("median inference time"),
+        "{stdout}"
+    );
+    assert_eq!(std::fs::read_to_string(&csv3).unwrap(), text);
 
     // Errors: wrong preset (arena / size), unsupported op, wrong image size.
     let out = ivslam()
