@@ -8,7 +8,9 @@
 //! so results are bit-identical; the tests in `cnn::tests` check it on random tensors.
 //!
 //! Per-channel biases and multipliers are decoded once per op, and output channels are computed
-//! four at a time (one pass over the centred input per block of four weight rows).
+//! four at a time (one pass over the centred input per block of four weight rows). The
+//! Cortex-M7's pointwise kernel packs weights and the centred pixel into `i16` pairs first, so
+//! each 32-bit load feeds two multiply-accumulates (`smlabb` / `smlatt`).
 //! Layers wider than [`MAX_FAST_CHANNELS`] (input or output) fall back to the reference kernels.
 //!
 //! The public `conv3x3_image`, `conv3x3`, `depthwise3x3`, `pointwise`, `add` and
@@ -432,9 +434,51 @@ pub fn pointwise_mcu(
     };
     let os = ops::check_pointwise(src.len(), s, out.len(), cout, layer)?;
     let (n_in, n_out) = (s.len().ok_or(KernelError)?, os.len().ok_or(KernelError)?);
+    let zp = layer.in_zp;
+    let kp = cin.div_ceil(2);
+    if kp * cout <= MAX_PAIR_WEIGHTS {
+        // Weights and the centred pixel as packed `i16` pairs: one 32-bit load feeds two
+        // multiply-accumulates (`smlabb` / `smlatt` on the Cortex-M7) instead of a byte load
+        // and a halfword load per product. An odd channel count pads with a zero weight.
+        let mut wp = [0u32; MAX_PAIR_WEIGHTS];
+        let w = layer.weights;
+        for (row, wr) in wp[..kp * cout]
+            .chunks_exact_mut(kp)
+            .zip(w.chunks_exact(cin))
+        {
+            let (pairs, rest) = wr.as_chunks::<2>();
+            for (d, v) in row.iter_mut().zip(pairs) {
+                *d = pack_i16(w8(v[0]), w8(v[1]));
+            }
+            if let [v] = rest {
+                row[kp - 1] = pack_i16(w8(*v), 0);
+            }
+        }
+        let wp = &wp[..kp * cout];
+        let mut xs = [0u32; MAX_FAST_CHANNELS / 2];
+        let xs = &mut xs[..kp];
+        for (px, o) in src[..n_in]
+            .chunks_exact(cin)
+            .zip(out[..n_out].chunks_exact_mut(cout))
+        {
+            let (pairs, rest) = px.as_chunks::<2>();
+            for (d, v) in xs.iter_mut().zip(pairs) {
+                *d = pack_i16(i32::from(v[0]) - zp, i32::from(v[1]) - zp);
+            }
+            if let [v] = rest {
+                xs[kp - 1] = pack_i16(i32::from(*v) - zp, 0);
+            }
+            // The network's widths with the pair count a constant (the reduction unrolled, its
+            // loads at fixed offsets); any other through the run-time loop.
+            match kp {
+                24 => project_pairs_k::<24>(wp, xs, &d, &layer.out, o),
+                _ => project_pairs(wp, xs, &d, &layer.out, o),
+            }
+        }
+        return Ok(os);
+    }
     let mut x = [0i16; MAX_FAST_CHANNELS];
     let x = &mut x[..cin];
-    let zp = layer.in_zp;
     for (px, o) in src[..n_in]
         .chunks_exact(cin)
         .zip(out[..n_out].chunks_exact_mut(cout))
@@ -445,6 +489,105 @@ pub fn pointwise_mcu(
         project::<BLOCK>(layer.weights, x, &d, &layer.out, o);
     }
     Ok(os)
+}
+
+/// Largest pointwise layer (`⌈cin/2⌉ · cout` weight pairs) [`pointwise_mcu`] packs into pairs
+/// on the stack (4 KiB; the reference network's largest is 24 · 16 = 384). Larger ones take
+/// the byte path.
+const MAX_PAIR_WEIGHTS: usize = 1024;
+
+/// Two `i16` values (each in range) as one word, `lo` in the low half.
+#[inline(always)]
+fn pack_i16(lo: i32, hi: i32) -> u32 {
+    u32::from(lo as i16 as u16) | (u32::from(hi as i16 as u16) << 16)
+}
+
+/// The low and high `i16` halves of a packed pair, sign-extended.
+#[inline(always)]
+fn lo16(v: u32) -> i32 {
+    (v as i32) << 16 >> 16
+}
+
+#[inline(always)]
+fn hi16(v: u32) -> i32 {
+    (v as i32) >> 16
+}
+
+/// [`project_pairs`] for `KP` pairs per row.
+#[inline(always)]
+fn project_pairs_k<const KP: usize>(
+    wp: &[u32],
+    xs: &[u32],
+    d: &Decoded,
+    q: &ops::OutQuant,
+    out: &mut [i8],
+) {
+    let Ok(xs) = <&[u32; KP]>::try_from(xs) else {
+        return project_pairs(wp, xs, d, q, out);
+    };
+    let (rows, rest) = wp.as_chunks::<KP>();
+    let mut pairs = rows.chunks_exact(2);
+    let mut co = 0;
+    for r in pairs.by_ref() {
+        let (mut a0, mut a1) = (0i32, 0i32);
+        for k in 0..KP {
+            let x = xs[k];
+            a0 = a0
+                .wrapping_add(lo16(x) * lo16(r[0][k]))
+                .wrapping_add(hi16(x) * hi16(r[0][k]));
+            a1 = a1
+                .wrapping_add(lo16(x) * lo16(r[1][k]))
+                .wrapping_add(hi16(x) * hi16(r[1][k]));
+        }
+        for (j, a) in [a0, a1].into_iter().enumerate() {
+            let acc = d.bias[co + j].wrapping_add(a);
+            out[co + j] = quant::to_i8(acc, d.mult[co + j], q.zero_point, q.lo, q.hi);
+        }
+        co += 2;
+    }
+    debug_assert!(rest.is_empty());
+    if let [r] = pairs.remainder() {
+        let a = (0..KP).fold(0i32, |a, k| {
+            a.wrapping_add(lo16(xs[k]) * lo16(r[k]))
+                .wrapping_add(hi16(xs[k]) * hi16(r[k]))
+        });
+        let acc = d.bias[co].wrapping_add(a);
+        out[co] = quant::to_i8(acc, d.mult[co], q.zero_point, q.lo, q.hi);
+    }
+}
+
+/// [`project`] on packed pairs: `wp` holds `cout` rows of `xs.len()` weight pairs; output
+/// channels two at a time (one pass over the pixel's pairs per two rows).
+#[inline(always)]
+fn project_pairs(wp: &[u32], xs: &[u32], d: &Decoded, q: &ops::OutQuant, out: &mut [i8]) {
+    let kp = xs.len();
+    let mut rows = wp.chunks_exact(2 * kp);
+    let mut co = 0;
+    for r in rows.by_ref() {
+        let (w0, w1) = r.split_at(kp);
+        let (mut a0, mut a1) = (0i32, 0i32);
+        for ((&x, &p0), &p1) in xs.iter().zip(w0).zip(w1) {
+            a0 = a0
+                .wrapping_add(lo16(x) * lo16(p0))
+                .wrapping_add(hi16(x) * hi16(p0));
+            a1 = a1
+                .wrapping_add(lo16(x) * lo16(p1))
+                .wrapping_add(hi16(x) * hi16(p1));
+        }
+        for (j, a) in [a0, a1].into_iter().enumerate() {
+            let acc = d.bias[co + j].wrapping_add(a);
+            out[co + j] = quant::to_i8(acc, d.mult[co + j], q.zero_point, q.lo, q.hi);
+        }
+        co += 2;
+    }
+    if let Some(w0) = rows.remainder().get(..kp) {
+        let a = xs.iter().zip(w0).fold(0i32, |a, (&x, &p)| {
+            a.wrapping_add(lo16(x) * lo16(p))
+                .wrapping_add(hi16(x) * hi16(p))
+        });
+        let acc = d.bias[co].wrapping_add(a);
+        out[co] = quant::to_i8(acc, d.mult[co], q.zero_point, q.lo, q.hi);
+    }
 }
 
 #[cfg(test)]
