@@ -33,6 +33,11 @@ pub const MAX_FAST_CHANNELS: usize = 128;
 struct Decoded {
     bias: [i32; MAX_FAST_CHANNELS],
     mult: [Multiplier; MAX_FAST_CHANNELS],
+    /// Every channel's multiplier is below 1/4 (`s = 30 − shift ≥ 32`, as in every exported
+    /// network): [`Self::out`] then takes the one-word form of the rounding rule.
+    hi: bool,
+    /// Per channel, `s − 32` (when [`Self::hi`]).
+    sh: [u8; MAX_FAST_CHANNELS],
 }
 
 impl Decoded {
@@ -48,11 +53,31 @@ impl Decoded {
                 mantissa: quant::MIN_MANTISSA,
                 shift: 0,
             }; MAX_FAST_CHANNELS],
+            hi: true,
+            sh: [0; MAX_FAST_CHANNELS],
         };
         for c in 0..n {
-            (d.bias[c], d.mult[c]) = layer.channels.get(c);
+            let (b, m) = layer.channels.get(c);
+            (d.bias[c], d.mult[c]) = (b, m);
+            let s = 30 - i32::from(m.shift);
+            d.hi &= s >= 32;
+            d.sh[c] = s.saturating_sub(32) as u8;
         }
         Some(d)
+    }
+
+    /// [`quant::to_i8`] of channel `c`'s accumulator: with every multiplier below 1/4, the
+    /// rounding rule on the product's high word ([`wide::rq_hi`]: same value, and `|q| < 2³⁰`
+    /// so adding the zero point cannot saturate).
+    #[inline(always)]
+    fn out(&self, c: usize, acc: i32, q: &ops::OutQuant) -> i8 {
+        if self.hi {
+            let (mant, sh) = (self.mult[c].mantissa as u32, u32::from(self.sh[c]));
+            let v = wide::rq_hi(acc, mant, sh) + i32::from(q.zero_point);
+            v.clamp(i32::from(q.lo), i32::from(q.hi)) as i8
+        } else {
+            quant::to_i8(acc, self.mult[c], q.zero_point, q.lo, q.hi)
+        }
     }
 }
 
@@ -113,13 +138,13 @@ fn project<const B: usize>(
         };
         for j in 0..B {
             let acc = d.bias[co + j].wrapping_add(a[j]);
-            out[co + j] = quant::to_i8(acc, d.mult[co + j], q.zero_point, q.lo, q.hi);
+            out[co + j] = d.out(co + j, acc, q);
         }
         co += B;
     }
     while co < cout {
         let acc = d.bias[co].wrapping_add(dot(&weights[co * k..(co + 1) * k], x));
-        out[co] = quant::to_i8(acc, d.mult[co], q.zero_point, q.lo, q.hi);
+        out[co] = d.out(co, acc, q);
         co += 1;
     }
 }
@@ -314,13 +339,7 @@ pub fn depthwise3x3_mcu(
                         .wrapping_add(t(x6, w6))
                         .wrapping_add(t(x7, w7))
                         .wrapping_add(t(x8, w8_));
-                    o[ch] = quant::to_i8(
-                        a,
-                        d.mult[ch],
-                        layer.out.zero_point,
-                        layer.out.lo,
-                        layer.out.hi,
-                    );
+                    o[ch] = d.out(ch, a, &layer.out);
                 }
                 continue;
             }
@@ -344,8 +363,8 @@ pub fn depthwise3x3_mcu(
                 }
             }
             let o = &mut out[(oy * os.w + ox) * c..(oy * os.w + ox + 1) * c];
-            for ((y, &a), &m) in o.iter_mut().zip(acc.iter()).zip(&d.mult[..c]) {
-                *y = quant::to_i8(a, m, layer.out.zero_point, layer.out.lo, layer.out.hi);
+            for (ch, (y, &a)) in o.iter_mut().zip(acc.iter()).enumerate() {
+                *y = d.out(ch, a, &layer.out);
             }
         }
     }
@@ -541,7 +560,7 @@ fn project_pairs_k<const KP: usize>(
         }
         for (j, a) in [a0, a1].into_iter().enumerate() {
             let acc = d.bias[co + j].wrapping_add(a);
-            out[co + j] = quant::to_i8(acc, d.mult[co + j], q.zero_point, q.lo, q.hi);
+            out[co + j] = d.out(co + j, acc, q);
         }
         co += 2;
     }
@@ -552,7 +571,7 @@ fn project_pairs_k<const KP: usize>(
                 .wrapping_add(hi16(xs[k]) * hi16(r[k]))
         });
         let acc = d.bias[co].wrapping_add(a);
-        out[co] = quant::to_i8(acc, d.mult[co], q.zero_point, q.lo, q.hi);
+        out[co] = d.out(co, acc, q);
     }
 }
 
@@ -576,7 +595,7 @@ fn project_pairs(wp: &[u32], xs: &[u32], d: &Decoded, q: &ops::OutQuant, out: &m
         }
         for (j, a) in [a0, a1].into_iter().enumerate() {
             let acc = d.bias[co + j].wrapping_add(a);
-            out[co + j] = quant::to_i8(acc, d.mult[co + j], q.zero_point, q.lo, q.hi);
+            out[co + j] = d.out(co + j, acc, q);
         }
         co += 2;
     }
@@ -586,7 +605,7 @@ fn project_pairs(wp: &[u32], xs: &[u32], d: &Decoded, q: &ops::OutQuant, out: &m
                 .wrapping_add(hi16(x) * hi16(p))
         });
         let acc = d.bias[co].wrapping_add(a);
-        out[co] = quant::to_i8(acc, d.mult[co], q.zero_point, q.lo, q.hi);
+        out[co] = d.out(co, acc, q);
     }
 }
 
