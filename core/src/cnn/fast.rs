@@ -532,6 +532,19 @@ fn hi16(v: u32) -> i32 {
     (v as i32) >> 16
 }
 
+/// `a + x · w` over one packed pair (two products, exact: each `|product| ≤ 255 · 128`).
+#[inline(always)]
+fn pair_mac(a: i32, x: u32, w: u32) -> i32 {
+    a.wrapping_add(lo16(x) * lo16(w))
+        .wrapping_add(hi16(x) * hi16(w))
+}
+
+/// Output channel `co` of a pixel from its dot product `a`.
+#[inline(always)]
+fn emit(d: &Decoded, q: &ops::OutQuant, out: &mut [i8], co: usize, a: i32) {
+    out[co] = d.out(co, d.bias[co].wrapping_add(a), q);
+}
+
 /// [`project_pairs`] for `KP` pairs per row.
 #[inline(always)]
 fn project_pairs_k<const KP: usize>(
@@ -544,34 +557,28 @@ fn project_pairs_k<const KP: usize>(
     let Ok(xs) = <&[u32; KP]>::try_from(xs) else {
         return project_pairs(wp, xs, d, q, out);
     };
-    let (rows, rest) = wp.as_chunks::<KP>();
+    let (rows, _) = wp.as_chunks::<KP>();
     let mut pairs = rows.chunks_exact(2);
     let mut co = 0;
     for r in pairs.by_ref() {
         let (mut a0, mut a1) = (0i32, 0i32);
         for k in 0..KP {
-            let x = xs[k];
-            a0 = a0
-                .wrapping_add(lo16(x) * lo16(r[0][k]))
-                .wrapping_add(hi16(x) * hi16(r[0][k]));
-            a1 = a1
-                .wrapping_add(lo16(x) * lo16(r[1][k]))
-                .wrapping_add(hi16(x) * hi16(r[1][k]));
+            a0 = pair_mac(a0, xs[k], r[0][k]);
+            a1 = pair_mac(a1, xs[k], r[1][k]);
         }
         for (j, a) in [a0, a1].into_iter().enumerate() {
-            let acc = d.bias[co + j].wrapping_add(a);
-            out[co + j] = d.out(co + j, acc, q);
+            emit(d, q, out, co + j, a);
         }
         co += 2;
     }
-    debug_assert!(rest.is_empty());
     if let [r] = pairs.remainder() {
-        let a = (0..KP).fold(0i32, |a, k| {
-            a.wrapping_add(lo16(xs[k]) * lo16(r[k]))
-                .wrapping_add(hi16(xs[k]) * hi16(r[k]))
-        });
-        let acc = d.bias[co].wrapping_add(a);
-        out[co] = d.out(co, acc, q);
+        emit(
+            d,
+            q,
+            out,
+            co,
+            (0..KP).fold(0, |a, k| pair_mac(a, xs[k], r[k])),
+        );
     }
 }
 
@@ -586,26 +593,17 @@ fn project_pairs(wp: &[u32], xs: &[u32], d: &Decoded, q: &ops::OutQuant, out: &m
         let (w0, w1) = r.split_at(kp);
         let (mut a0, mut a1) = (0i32, 0i32);
         for ((&x, &p0), &p1) in xs.iter().zip(w0).zip(w1) {
-            a0 = a0
-                .wrapping_add(lo16(x) * lo16(p0))
-                .wrapping_add(hi16(x) * hi16(p0));
-            a1 = a1
-                .wrapping_add(lo16(x) * lo16(p1))
-                .wrapping_add(hi16(x) * hi16(p1));
+            a0 = pair_mac(a0, x, p0);
+            a1 = pair_mac(a1, x, p1);
         }
         for (j, a) in [a0, a1].into_iter().enumerate() {
-            let acc = d.bias[co + j].wrapping_add(a);
-            out[co + j] = d.out(co + j, acc, q);
+            emit(d, q, out, co + j, a);
         }
         co += 2;
     }
     if let Some(w0) = rows.remainder().get(..kp) {
-        let a = xs.iter().zip(w0).fold(0i32, |a, (&x, &p)| {
-            a.wrapping_add(lo16(x) * lo16(p))
-                .wrapping_add(hi16(x) * hi16(p))
-        });
-        let acc = d.bias[co].wrapping_add(a);
-        out[co] = d.out(co, acc, q);
+        let a = xs.iter().zip(w0).fold(0, |a, (&x, &p)| pair_mac(a, x, p));
+        emit(d, q, out, co, a);
     }
 }
 
