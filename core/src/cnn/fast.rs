@@ -136,15 +136,13 @@ fn project<const B: usize>(
             let [a0, a1] = dot2(w0, w1, x);
             [a0, a1, 0, 0]
         };
-        for j in 0..B {
-            let acc = d.bias[co + j].wrapping_add(a[j]);
-            out[co + j] = d.out(co + j, acc, q);
+        for (j, &a) in a.iter().enumerate().take(B) {
+            emit(d, q, out, co + j, a);
         }
         co += B;
     }
     while co < cout {
-        let acc = d.bias[co].wrapping_add(dot(&weights[co * k..(co + 1) * k], x));
-        out[co] = d.out(co, acc, q);
+        emit(d, q, out, co, dot(&weights[co * k..(co + 1) * k], x));
         co += 1;
     }
 }
