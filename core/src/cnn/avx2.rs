@@ -385,12 +385,7 @@ impl Pw<'_> {
                 *d = pair(i32::from(v[0]), i32::from(v[1]));
             }
         }
-        let mut acc = [[zeroed_m256i(); NB]; P];
-        for a in acc.iter_mut() {
-            for (j, v) in a.iter_mut().enumerate() {
-                *v = self.rq[b0 + j].fb;
-            }
-        }
+        let mut acc = self.biases::<NB, P>(b0);
         for (k, wk) in wb.iter().enumerate() {
             for (a, x) in acc.iter_mut().zip(&xs) {
                 let xv = set_splat_i32_m256i(x[k]);
@@ -399,13 +394,7 @@ impl Pw<'_> {
                 }
             }
         }
-        let mut q = [[zeroed_m256i(); NB]; P];
-        for (qp, a) in q.iter_mut().zip(&acc) {
-            for (j, v) in qp.iter_mut().enumerate() {
-                *v = rq(a[j], &self.rq[b0 + j]);
-            }
-        }
-        q
+        self.requant(&acc, b0)
     }
 
     /// [`Self::run`] for any `cin` (pairs staged per tile, indexed at run time).
@@ -465,12 +454,7 @@ impl Pw<'_> {
             }
         }
         let xs = &xs[..P * kp];
-        let mut acc = [[zeroed_m256i(); NB]; P];
-        for a in acc.iter_mut() {
-            for (j, v) in a.iter_mut().enumerate() {
-                *v = self.rq[b0 + j].fb;
-            }
-        }
+        let mut acc = self.biases::<NB, P>(b0);
         for k in 0..kp {
             let wk = &self.wv[k * self.nb + b0..k * self.nb + b0 + NB];
             for (p, a) in acc.iter_mut().enumerate() {
@@ -480,8 +464,30 @@ impl Pw<'_> {
                 }
             }
         }
+        self.requant(&acc, b0)
+    }
+
+    /// A tile's accumulators, each starting at its lane's folded bias.
+    #[inline(always)]
+    fn biases<const NB: usize, const P: usize>(&self, b0: usize) -> [[m256i; NB]; P] {
+        let mut acc = [[zeroed_m256i(); NB]; P];
+        for a in acc.iter_mut() {
+            for (j, v) in a.iter_mut().enumerate() {
+                *v = self.rq[b0 + j].fb;
+            }
+        }
+        acc
+    }
+
+    /// A tile's accumulators requantised.
+    #[inline(always)]
+    fn requant<const NB: usize, const P: usize>(
+        &self,
+        acc: &[[m256i; NB]; P],
+        b0: usize,
+    ) -> [[m256i; NB]; P] {
         let mut q = [[zeroed_m256i(); NB]; P];
-        for (qp, a) in q.iter_mut().zip(&acc) {
+        for (qp, a) in q.iter_mut().zip(acc) {
             for (j, v) in qp.iter_mut().enumerate() {
                 *v = rq(a[j], &self.rq[b0 + j]);
             }

@@ -536,29 +536,16 @@ impl<'a> Model<'a> {
                 Op::Pointwise { input, cout, layer } => {
                     let t = usize::from(*input);
                     let s = self.shapes[t];
-                    // The next op adds this output to a skip input in place, and nothing else
-                    // reads it: one pass if a fused kernel covers it (same bytes as the two ops
-                    // in turn; the projection itself is then never written).
-                    let fuse = fast && fast::FUSED_PROJECTION_ADD;
-                    if let (true, Some(Op::Add { a, b, quant })) = (fuse, self.ops.get(i + 1)) {
-                        let ta = usize::from(*a);
-                        let read_later = (self.ops.get(i + 2..).unwrap_or(&[]).iter())
-                            .any(|o| op_inputs(o).contains(&Some(t_out as u8)));
-                        if usize::from(*b) == t_out
-                            && ta != t_out
-                            && !read_later
-                            && self.range(ta) == self.range(t_out + 1)
-                        {
-                            if let Some((src, acc)) = self.split(arena, t, ta) {
-                                let cout = usize::from(*cout);
-                                if let Some(r) =
-                                    fast::pointwise_add(src, s, acc, cout, layer, quant)
-                                {
-                                    r.map_err(|_| kerr(i))?;
-                                    fused = true;
-                                    after_op(i);
-                                    continue;
-                                }
+                    // The next op adds this output to a skip input in place: one pass if a
+                    // fused kernel covers it (same bytes as the two ops in turn).
+                    if let Some((ta, quant)) = self.fusable_add(i).filter(|_| fast) {
+                        if let Some((src, acc)) = self.split(arena, t, ta) {
+                            let cout = usize::from(*cout);
+                            if let Some(r) = fast::pointwise_add(src, s, acc, cout, layer, quant) {
+                                r.map_err(|_| kerr(i))?;
+                                fused = true;
+                                after_op(i);
+                                continue;
                             }
                         }
                     }
@@ -606,6 +593,27 @@ impl<'a> Model<'a> {
             ops: self.ops.len() as u32,
             arena_bytes: self.arena_bytes,
         })
+    }
+
+    /// The skip tensor and quantisation of op `i + 1` when it is a residual add that can be
+    /// fused into projection `i` (where [`fast::FUSED_PROJECTION_ADD`]): it adds op `i`'s
+    /// output to a skip input in place over that input, and no later op reads op `i`'s output,
+    /// which the fused kernel never writes.
+    fn fusable_add(&self, i: usize) -> Option<(usize, &ops::AddQuant)> {
+        if !fast::FUSED_PROJECTION_ADD {
+            return None;
+        }
+        let Some(Op::Add { a, b, quant }) = self.ops.get(i + 1) else {
+            return None;
+        };
+        let (t_out, ta) = (i + 1, usize::from(*a));
+        let read_later = (self.ops.get(i + 2..).unwrap_or(&[]).iter())
+            .any(|o| op_inputs(o).contains(&Some(t_out as u8)));
+        (usize::from(*b) == t_out
+            && ta != t_out
+            && !read_later
+            && self.range(ta) == self.range(t_out + 1))
+        .then_some((ta, quant))
     }
 
     fn range(&self, t: usize) -> (usize, usize) {
