@@ -9,8 +9,12 @@
 //!
 //! Per-channel biases and multipliers are decoded once per op, and output channels are computed
 //! four at a time (one pass over the centred input per block of four weight rows). The
-//! Cortex-M7's pointwise kernel packs weights and the centred pixel into `i16` pairs first, so
-//! each 32-bit load feeds two multiply-accumulates (`smlabb` / `smlatt`).
+//! Cortex-M7's pointwise and 3×3 convolution kernels pack weights and the centred pixel (or
+//! patch) into `i16` pairs first, so each 32-bit load feeds two multiply-accumulates
+//! (`smlabb` / `smlatt`); its stride-1 depthwise kernel runs one channel at a time along a row
+//! on column sums, loading each input value once per output row. The residual add is the
+//! tabulated [`super::wide::add`] on every target. The Cortex-M7 kernels are not inlined into
+//! the network loop, so their stack buffers never share one frame.
 //! Layers wider than [`MAX_FAST_CHANNELS`] (input or output) fall back to the reference kernels.
 //!
 //! The public `conv3x3_image`, `conv3x3`, `depthwise3x3`, `pointwise`, `add` and
@@ -171,47 +175,157 @@ fn conv3x3_impl<T: Activation>(
     let wlen = cout.checked_mul(9 * cin).ok_or(KernelError)?;
     let os = ops::check_3x3(src, row_stride, s, out, cout, wlen, layer)?;
     let k = 9 * cin;
-    let mut patch = [0i16; 9 * MAX_FAST_CHANNELS];
-    let patch = &mut patch[..k];
-    let zp = layer.in_zp;
-    for oy in 0..os.h {
-        for ox in 0..os.w {
-            // Interior: the patch is three contiguous row segments of 3·cin values.
-            let st = layer.stride;
-            if oy * st >= 1 && oy * st + 1 < s.h && ox * st >= 1 && ox * st + 1 < s.w {
-                let b = (oy * st - 1) * row_stride + (ox * st - 1) * cin;
-                for ky in 0..3 {
-                    let seg = &src[b + ky * row_stride..b + ky * row_stride + 3 * cin];
-                    let dst = &mut patch[ky * 3 * cin..(ky + 1) * 3 * cin];
-                    for (d, &v) in dst.iter_mut().zip(seg) {
-                        *d = (v.v() - zp) as i16;
-                    }
-                }
-                let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
-                project::<BLOCK>(layer.weights, patch, &d, &layer.out, o);
-                continue;
-            }
-            // Border: gather the centred 3×3×cin patch tap by tap; padding stays 0.
-            for ky in 0..3 {
-                let iy = (oy * layer.stride + ky) as isize - 1;
-                for kx in 0..3 {
-                    let ix = (ox * layer.stride + kx) as isize - 1;
-                    let dst = &mut patch[(ky * 3 + kx) * cin..(ky * 3 + kx + 1) * cin];
-                    if iy < 0 || ix < 0 || iy >= s.h as isize || ix >= s.w as isize {
-                        dst.fill(0);
-                    } else {
-                        let base = iy as usize * row_stride + ix as usize * cin;
-                        for (d, &v) in dst.iter_mut().zip(&src[base..base + cin]) {
-                            *d = (v.v() - zp) as i16;
-                        }
-                    }
-                }
-            }
-            let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
-            project::<BLOCK>(layer.weights, patch, &d, &layer.out, o);
-        }
+    let kp = k.div_ceil(2);
+    if kp * cout <= MAX_CONV_PAIR_WEIGHTS {
+        conv3x3_pairs(src, row_stride, s, os, out, cout, layer, &d);
+    } else {
+        conv3x3_bytes(src, row_stride, s, os, out, cout, layer, &d);
     }
     Ok(os)
+}
+
+/// [`conv3x3_impl`] for layers too large to pack: a centred `i16` patch per pixel, one dot
+/// product per output channel.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)] // its buffers are not added to the caller's frame
+fn conv3x3_bytes<T: Activation>(
+    src: &[T],
+    row_stride: usize,
+    s: Shape,
+    os: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+    d: &Decoded,
+) {
+    let k = 9 * s.c;
+    let mut patch = [0i16; 9 * MAX_FAST_CHANNELS];
+    let patch = &mut patch[..k];
+    for oy in 0..os.h {
+        for ox in 0..os.w {
+            if !centred_interior(src, row_stride, s, layer, oy, ox, patch) {
+                centred_border(src, row_stride, s, layer, oy, ox, patch);
+            }
+            let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
+            project::<BLOCK>(layer.weights, patch, d, &layer.out, o);
+        }
+    }
+}
+
+/// Largest 3×3 convolution (`⌈9·cin/2⌉ · cout` weight pairs) [`conv3x3_impl`] packs into
+/// pairs on the stack (1 KiB, as much again for the pixel's pairs and its centred patch; the
+/// reference network's stem has 5 · 4, its head 36 · 1).
+const MAX_CONV_PAIR_WEIGHTS: usize = 256;
+
+/// Output pixel `(oy, ox)`'s centred patch (`x − z_in`, in `(ky, kx, ci)` order) when its
+/// 3×3 window lies inside the input: three contiguous row segments of `3·cin` values. Returns
+/// `false`, leaving `patch` as it was, for a border pixel.
+#[inline(always)]
+fn centred_interior<T: Activation>(
+    src: &[T],
+    row_stride: usize,
+    s: Shape,
+    layer: &Layer<'_>,
+    oy: usize,
+    ox: usize,
+    patch: &mut [i16],
+) -> bool {
+    let (st, cin) = (layer.stride, s.c);
+    if !(oy * st >= 1 && oy * st + 1 < s.h && ox * st >= 1 && ox * st + 1 < s.w) {
+        return false;
+    }
+    let b = (oy * st - 1) * row_stride + (ox * st - 1) * cin;
+    for ky in 0..3 {
+        let seg = &src[b + ky * row_stride..b + ky * row_stride + 3 * cin];
+        let dst = &mut patch[ky * 3 * cin..(ky + 1) * 3 * cin];
+        for (d, &v) in dst.iter_mut().zip(seg) {
+            *d = (v.v() - layer.in_zp) as i16;
+        }
+    }
+    true
+}
+
+/// Output pixel `(oy, ox)`'s centred patch gathered tap by tap; padding taps are 0.
+fn centred_border<T: Activation>(
+    src: &[T],
+    row_stride: usize,
+    s: Shape,
+    layer: &Layer<'_>,
+    oy: usize,
+    ox: usize,
+    patch: &mut [i16],
+) {
+    let cin = s.c;
+    for ky in 0..3 {
+        let iy = (oy * layer.stride + ky) as isize - 1;
+        for kx in 0..3 {
+            let ix = (ox * layer.stride + kx) as isize - 1;
+            let dst = &mut patch[(ky * 3 + kx) * cin..(ky * 3 + kx + 1) * cin];
+            if iy < 0 || ix < 0 || iy >= s.h as isize || ix >= s.w as isize {
+                dst.fill(0);
+            } else {
+                let base = iy as usize * row_stride + ix as usize * cin;
+                for (d, &v) in dst.iter_mut().zip(&src[base..base + cin]) {
+                    *d = (v.v() - layer.in_zp) as i16;
+                }
+            }
+        }
+    }
+}
+
+/// [`conv3x3_impl`] on packed `i16` pairs, as [`pointwise_mcu`]: the weights of each output
+/// channel and each pixel's centred patch (flattened `(ky, kx, ci)`, a zero after an odd
+/// length) two values to a word, so one word load feeds two multiply-accumulates. The
+/// one-channel stem builds its five words straight from the three image rows.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)] // its buffers are not added to the caller's frame
+fn conv3x3_pairs<T: Activation>(
+    src: &[T],
+    row_stride: usize,
+    s: Shape,
+    os: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+    d: &Decoded,
+) {
+    let k = 9 * s.c;
+    let kp = k.div_ceil(2);
+    let mut wp = [0u32; MAX_CONV_PAIR_WEIGHTS];
+    pack_rows(layer.weights, k, &mut wp[..kp * cout]);
+    let wp = &wp[..kp * cout];
+    let mut patch = [0i16; 2 * MAX_CONV_PAIR_WEIGHTS];
+    let mut xs = [0u32; MAX_CONV_PAIR_WEIGHTS];
+    let xs = &mut xs[..kp];
+    let (st, zp) = (layer.stride, layer.in_zp);
+    for oy in 0..os.h {
+        for ox in 0..os.w {
+            let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
+            let inside = oy * st >= 1 && oy * st + 1 < s.h && ox * st >= 1 && ox * st + 1 < s.w;
+            if s.c == 1 && inside {
+                let b = (oy * st - 1) * row_stride + ox * st - 1;
+                let c = |r: usize, x: usize| src[b + r * row_stride + x].v() - zp;
+                let w5 = [
+                    pack_i16(c(0, 0), c(0, 1)),
+                    pack_i16(c(0, 2), c(1, 0)),
+                    pack_i16(c(1, 1), c(1, 2)),
+                    pack_i16(c(2, 0), c(2, 1)),
+                    pack_i16(c(2, 2), 0),
+                ];
+                project_pairs_k::<5>(wp, &w5, d, &layer.out, o);
+                continue;
+            }
+            if !centred_interior(src, row_stride, s, layer, oy, ox, &mut patch[..k]) {
+                centred_border(src, row_stride, s, layer, oy, ox, &mut patch[..k]);
+            }
+            // `patch[k]` is never written: an odd patch ends on a zero.
+            let (pairs, _) = patch[..2 * kp].as_chunks::<2>();
+            for (x, v) in xs.iter_mut().zip(pairs) {
+                *x = pack_i16(i32::from(v[0]), i32::from(v[1]));
+            }
+            project_pairs(wp, xs, d, &layer.out, o);
+        }
+    }
 }
 
 /// [`ops::conv3x3`] on the `u8` image, fast: [`wide::conv3x3_image`] where
@@ -260,6 +374,18 @@ pub fn conv3x3(
     if let Some(r) = super::avx2::conv3x3(src, row_stride, s, out, cout, layer) {
         return r;
     }
+    conv3x3_mcu(src, row_stride, s, out, cout, layer)
+}
+
+/// [`ops::conv3x3`] on an int8 tensor, the register-lean kernel (Cortex-M7; also AArch64's).
+pub fn conv3x3_mcu(
+    src: &[i8],
+    row_stride: usize,
+    s: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> Result<Shape, KernelError> {
     conv3x3_impl(src, row_stride, s, out, cout, layer)
 }
 
@@ -284,6 +410,7 @@ pub fn depthwise3x3(
 
 /// [`ops::depthwise3x3`], register-lean (Cortex-M7): per output pixel, a contiguous pass over
 /// channels per tap.
+#[inline(never)] // its buffers are not added to the caller's frame
 pub fn depthwise3x3_mcu(
     src: &[i8],
     s: Shape,
@@ -308,6 +435,10 @@ pub fn depthwise3x3_mcu(
         *f = bias[ch].wrapping_sub(zp.wrapping_mul(sw));
     }
     let st = layer.stride;
+    if st == 1 {
+        depthwise_s1_columns(src, s, out, layer, &d, &folded[..c]);
+        return Ok(os);
+    }
     let row = s.w * c;
     for oy in 0..os.h {
         let y_inside = oy * st >= 1 && oy * st + 1 < s.h;
@@ -370,6 +501,85 @@ pub fn depthwise3x3_mcu(
 }
 
 /// [`ops::pointwise`], fast: [`wide::pointwise`] where [`wide::ENABLED`], else
+/// The stride-1 depthwise of [`depthwise3x3_mcu`], one channel at a time along each output
+/// row, on column sums: input column `j` of the three rows gives one partial sum per kernel
+/// column, `a_kx(j) = Σ_ky w(ky, kx)·x(ky, j)`, and output `ox` is
+/// `a_0(ox − 1) + a_1(ox) + a_2(ox + 1)`, so each input value is loaded once per output row
+/// and the nine weights of the channel stay in registers. With the zero point folded into the
+/// bias (`folded`), a padding tap contributes `w·z`: padding columns add the per-`kx` sums
+/// `z·Σ_ky w`, padding rows (above the first, below the last) `z·Σ_kx w` to the bias, and their
+/// weights are zero (the row read in their place is the centre row).
+fn depthwise_s1_columns(
+    src: &[i8],
+    s: Shape,
+    out: &mut [i8],
+    layer: &Layer<'_>,
+    d: &Decoded,
+    folded: &[i32],
+) {
+    let (c, w, h) = (s.c, s.w, s.h);
+    let row = w * c;
+    let zp = layer.in_zp;
+    let wt = &layer.weights[..9 * c];
+    for oy in 0..h {
+        let valid = [oy >= 1, true, oy + 1 < h];
+        let rows: [&[i8]; 3] = core::array::from_fn(|ky| {
+            let iy = if valid[ky] { oy + ky - 1 } else { oy };
+            &src[iy * row..(iy + 1) * row]
+        });
+        let orow = &mut out[oy * row..(oy + 1) * row];
+        for (ch, &fc) in folded.iter().enumerate() {
+            let mut k = [0i32; 9];
+            let mut f = fc;
+            let mut pad = [0i32; 3];
+            for (ky, &ok) in valid.iter().enumerate() {
+                for kx in 0..3 {
+                    let v = w8(wt[(3 * ky + kx) * c + ch]);
+                    if ok {
+                        k[3 * ky + kx] = v;
+                        pad[kx] = pad[kx].wrapping_add(zp.wrapping_mul(v));
+                    } else {
+                        f = f.wrapping_add(zp.wrapping_mul(v));
+                    }
+                }
+            }
+            // The nine weights as five packed pairs (fewer registers than nine words; each
+            // product is one `smla<x>b` on the Cortex-M7). |w·x| ≤ 128², so no sum overflows.
+            let kp = [
+                pack_i16(k[0], k[1]),
+                pack_i16(k[2], k[3]),
+                pack_i16(k[4], k[5]),
+                pack_i16(k[6], k[7]),
+                pack_i16(k[8], 0),
+            ];
+            let (lo, hi) = (|i: usize| lo16(kp[i]), |i: usize| hi16(kp[i]));
+            let emit = |o: &mut [i8], a: i32| o[ch] = d.out(ch, a, &layer.out);
+            let mut cols = rows[0]
+                .chunks_exact(c)
+                .zip(rows[1].chunks_exact(c))
+                .zip(rows[2].chunks_exact(c))
+                .map(|((a, b), e)| (i32::from(a[ch]), i32::from(b[ch]), i32::from(e[ch])));
+            let Some((x0, x1, x2)) = cols.next() else {
+                continue;
+            };
+            // `prev`: output j − 1 without its kx 2 term; `cur`: output j, its kx 0 term.
+            let mut prev = f
+                .wrapping_add(pad[0])
+                .wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
+            let mut cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
+            let mut outs = orow.chunks_exact_mut(c);
+            for ((x0, x1, x2), o) in cols.zip(outs.by_ref()) {
+                emit(o, prev.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
+                prev = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
+                cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
+            }
+            if let Some(o) = outs.next() {
+                emit(o, prev.wrapping_add(pad[2]));
+            }
+        }
+    }
+}
+
 /// [`pointwise_mcu`].
 pub fn pointwise(
     src: &[i8],
@@ -410,34 +620,30 @@ pub fn pointwise_add(
     None
 }
 
-/// [`ops::add`], fast ([`wide::add`] where [`wide::ENABLED`]).
+/// [`ops::add`], fast: [`wide::add`] (two 256-entry tables of the rescaled inputs; on every
+/// target, the Cortex-M7 included).
 pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     if let Some(r) = super::avx2::add(a, b, out, q) {
         return r;
     }
-    if wide::ENABLED {
-        wide::add(a, b, out, q)
-    } else {
-        ops::add(a, b, out, q)
-    }
+    // The tabulated add is scalar code, the register-lean kernel on every target.
+    wide::add(a, b, out, q)
 }
 
-/// [`ops::add_in_place`], fast ([`wide::add_in_place`] where [`wide::ENABLED`]).
+/// [`ops::add_in_place`], fast: [`wide::add_in_place`] (on every target).
 pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     if let Some(r) = super::avx2::add_in_place(a, b, q) {
         return r;
     }
-    if wide::ENABLED {
-        wide::add_in_place(a, b, q)
-    } else {
-        ops::add_in_place(a, b, q)
-    }
+    // The tabulated add is scalar code, the register-lean kernel on every target.
+    wide::add_in_place(a, b, q)
 }
 
 /// [`ops::pointwise`], register-lean (Cortex-M7): the pixel is centred once, then one dot
 /// product per output channel.
+#[inline(never)] // its buffers are not added to the caller's frame
 pub fn pointwise_mcu(
     src: &[i8],
     s: Shape,
@@ -458,19 +664,7 @@ pub fn pointwise_mcu(
         // multiply-accumulates (`smlabb` / `smlatt` on the Cortex-M7) instead of a byte load
         // and a halfword load per product. An odd channel count pads with a zero weight.
         let mut wp = [0u32; MAX_PAIR_WEIGHTS];
-        let w = layer.weights;
-        for (row, wr) in wp[..kp * cout]
-            .chunks_exact_mut(kp)
-            .zip(w.chunks_exact(cin))
-        {
-            let (pairs, rest) = wr.as_chunks::<2>();
-            for (d, v) in row.iter_mut().zip(pairs) {
-                *d = pack_i16(w8(v[0]), w8(v[1]));
-            }
-            if let [v] = rest {
-                row[kp - 1] = pack_i16(w8(*v), 0);
-            }
-        }
+        pack_rows(layer.weights, cin, &mut wp[..kp * cout]);
         let wp = &wp[..kp * cout];
         let mut xs = [0u32; MAX_FAST_CHANNELS / 2];
         let xs = &mut xs[..kp];
@@ -512,6 +706,23 @@ pub fn pointwise_mcu(
 /// on the stack (4 KiB; the reference network's largest is 24 · 16 = 384). Larger ones take
 /// the byte path.
 const MAX_PAIR_WEIGHTS: usize = 1024;
+
+/// Weight rows of length `k` (`u8`-stored int8) as packed pairs, `⌈k/2⌉` words a row (an odd
+/// row pads with a zero weight); `wp` holds whole rows. Inlined: as a call, LLVM compiled
+/// [`pointwise_mcu`]'s inner loop into 5 % more Cortex-M7 instructions.
+#[inline(always)]
+fn pack_rows(w: &[u8], k: usize, wp: &mut [u32]) {
+    let kp = k.div_ceil(2);
+    for (row, wr) in wp.chunks_exact_mut(kp).zip(w.chunks_exact(k)) {
+        let (pairs, rest) = wr.as_chunks::<2>();
+        for (d, v) in row.iter_mut().zip(pairs) {
+            *d = pack_i16(w8(v[0]), w8(v[1]));
+        }
+        if let [v] = rest {
+            row[kp - 1] = pack_i16(w8(*v), 0);
+        }
+    }
+}
 
 /// Two `i16` values (each in range) as one word, `lo` in the low half.
 #[inline(always)]

@@ -591,10 +591,14 @@ proptest! {
         let shape = Shape::new(h, w, cin);
         // Multiplier scale: 1 (a network's), or large enough that some channels need `rq_any`.
         let scale = [1.0, 60.0, 3000.0][big];
-        for kind in [tag::DEPTHWISE3X3, tag::POINTWISE] {
+        for kind in [tag::DEPTHWISE3X3, tag::POINTWISE, tag::CONV3X3] {
             let st = if kind == tag::POINTWISE { 1 } else { stride };
             let mut spec = conv_spec(&mut rng, kind, 1, cin, cout, st, zp);
-            let fan = if kind == tag::POINTWISE { cin as f64 } else { 9.0 };
+            let fan = match kind {
+                tag::POINTWISE => cin as f64,
+                tag::CONV3X3 => 9.0 * cin as f64,
+                _ => 9.0,
+            };
             let m = scale / (fan.sqrt() * 200.0);
             spec.channels = channel_table(&mut rng, usize::from(spec.cout), m * 0.5, m * 2.0, 2000);
             let layer = Layer {
@@ -611,12 +615,19 @@ proptest! {
                 ops::depthwise3x3(&src, shape, &mut a, &layer).unwrap();
                 wide::depthwise3x3(&src, shape, &mut b, &layer).unwrap();
                 fast::depthwise3x3_mcu(&src, shape, &mut c, &layer).unwrap();
+            } else if kind == tag::CONV3X3 {
+                // No wide kernel: the register-lean one (packed pairs up to 512 weight pairs,
+                // the byte path beyond) serves AArch64 too.
+                ops::conv3x3(&src, w * cin, shape, &mut a, co, &layer).unwrap();
+                fast::conv3x3_mcu(&src, w * cin, shape, &mut c, co, &layer).unwrap();
             } else {
                 ops::pointwise(&src, shape, &mut a, co, &layer).unwrap();
                 wide::pointwise(&src, shape, &mut b, co, &layer).unwrap();
                 fast::pointwise_mcu(&src, shape, &mut c, co, &layer).unwrap();
             }
-            prop_assert_eq!(&a, &b);
+            if kind != tag::CONV3X3 {
+                prop_assert_eq!(&a, &b);
+            }
             prop_assert_eq!(&a, &c);
         }
         // The one-channel stem on the u8 image, with a row stride wider than the image.

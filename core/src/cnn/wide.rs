@@ -488,6 +488,8 @@ fn split_row(row: &[u8], st: usize, ow: usize, t: &mut [[u8; MAX_STEM_ROW]; 3]) 
 /// [`ops::add`] on wide SIMD: both input rescales are functions of one byte, tabulated per call
 /// (256 entries each, computed by [`super::quant::requantize`] itself), then the output
 /// requantisation runs branchless over the row.
+// Not inlined: its two tables (2 KiB) then never share a frame with a conv's buffers.
+#[inline(never)]
 pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     if a.len() != b.len() || a.len() != out.len() {
         return Err(KernelError);
@@ -506,6 +508,8 @@ pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), 
 }
 
 /// [`ops::add_in_place`] on wide SIMD.
+// Not inlined: its two tables (2 KiB) then never share a frame with a conv's buffers.
+#[inline(never)]
 pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     if a.len() != b.len() {
         return Err(KernelError);
