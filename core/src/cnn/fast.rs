@@ -408,8 +408,8 @@ pub fn depthwise3x3(
     }
 }
 
-/// [`ops::depthwise3x3`], register-lean (Cortex-M7): per output pixel, a contiguous pass over
-/// channels per tap.
+/// [`ops::depthwise3x3`], register-lean (Cortex-M7): channel by channel along each output row
+/// ([`depthwise_columns`]).
 #[inline(never)] // its buffers are not added to the caller's frame
 pub fn depthwise3x3_mcu(
     src: &[i8],
@@ -423,111 +423,56 @@ pub fn depthwise3x3_mcu(
     };
     let wlen = c.checked_mul(9).ok_or(KernelError)?;
     let os = ops::check_3x3(src, s.w * c, s, out, c, wlen, layer)?;
-    let bias = &d.bias;
-    let mut acc = [0i32; MAX_FAST_CHANNELS];
-    let acc = &mut acc[..c];
     let zp = layer.in_zp;
-    // Interior pixels (all nine taps inside) fold the zero point into the bias:
-    // bias − zp·Σw + Σ w·x equals the reference's bias + Σ w·(x − zp) in wrapping i32.
+    // The zero point folded into the bias: bias − zp·Σw + Σ w·x equals the reference's
+    // bias + Σ w·(x − zp) in wrapping i32 (padding taps read as zp).
     let mut folded = [0i32; MAX_FAST_CHANNELS];
     for (ch, f) in folded[..c].iter_mut().enumerate() {
         let sw = (0..9).fold(0i32, |t, k| t.wrapping_add(w8(layer.weights[k * c + ch])));
-        *f = bias[ch].wrapping_sub(zp.wrapping_mul(sw));
+        *f = d.bias[ch].wrapping_sub(zp.wrapping_mul(sw));
     }
-    let st = layer.stride;
-    if st == 1 {
-        depthwise_s1_columns(src, s, out, layer, &d, &folded[..c]);
-        return Ok(os);
-    }
-    let row = s.w * c;
-    for oy in 0..os.h {
-        let y_inside = oy * st >= 1 && oy * st + 1 < s.h;
-        for ox in 0..os.w {
-            if y_inside && ox * st >= 1 && ox * st + 1 < s.w {
-                let b0 = (oy * st - 1) * row + (ox * st - 1) * c;
-                let r0 = &src[b0..b0 + 3 * c];
-                let r1 = &src[b0 + row..b0 + row + 3 * c];
-                let r2 = &src[b0 + 2 * row..b0 + 2 * row + 3 * c];
-                let (x0, x1, x2) = (&r0[..c], &r0[c..2 * c], &r0[2 * c..]);
-                let (x3, x4, x5) = (&r1[..c], &r1[c..2 * c], &r1[2 * c..]);
-                let (x6, x7, x8) = (&r2[..c], &r2[c..2 * c], &r2[2 * c..]);
-                let w = &layer.weights[..9 * c];
-                let (w0, w1, w2) = (&w[..c], &w[c..2 * c], &w[2 * c..3 * c]);
-                let (w3, w4, w5) = (&w[3 * c..4 * c], &w[4 * c..5 * c], &w[5 * c..6 * c]);
-                let (w6, w7, w8_) = (&w[6 * c..7 * c], &w[7 * c..8 * c], &w[8 * c..9 * c]);
-                let o = &mut out[(oy * os.w + ox) * c..(oy * os.w + ox + 1) * c];
-                for ch in 0..c {
-                    let t = |x: &[i8], w: &[u8]| i32::from(x[ch]) * w8(w[ch]);
-                    let a = folded[ch]
-                        .wrapping_add(t(x0, w0))
-                        .wrapping_add(t(x1, w1))
-                        .wrapping_add(t(x2, w2))
-                        .wrapping_add(t(x3, w3))
-                        .wrapping_add(t(x4, w4))
-                        .wrapping_add(t(x5, w5))
-                        .wrapping_add(t(x6, w6))
-                        .wrapping_add(t(x7, w7))
-                        .wrapping_add(t(x8, w8_));
-                    o[ch] = d.out(ch, a, &layer.out);
-                }
-                continue;
-            }
-            acc.copy_from_slice(&bias[..c]);
-            for ky in 0..3 {
-                let iy = (oy * layer.stride + ky) as isize - 1;
-                if iy < 0 || iy >= s.h as isize {
-                    continue;
-                }
-                for kx in 0..3 {
-                    let ix = (ox * layer.stride + kx) as isize - 1;
-                    if ix < 0 || ix >= s.w as isize {
-                        continue;
-                    }
-                    let base = (iy as usize * s.w + ix as usize) * c;
-                    let x = &src[base..base + c];
-                    let w = &layer.weights[(ky * 3 + kx) * c..(ky * 3 + kx + 1) * c];
-                    for ((a, &xv), &wv) in acc.iter_mut().zip(x).zip(w) {
-                        *a = a.wrapping_add(w8(wv) * (i32::from(xv) - zp));
-                    }
-                }
-            }
-            let o = &mut out[(oy * os.w + ox) * c..(oy * os.w + ox + 1) * c];
-            for (ch, (y, &a)) in o.iter_mut().zip(acc.iter()).enumerate() {
-                *y = d.out(ch, a, &layer.out);
-            }
-        }
+    // `check_3x3` admits strides 1 and 2 only; each has its own copy of the column kernel.
+    if layer.stride == 1 {
+        depthwise_columns::<1>(src, s, os, out, layer, &d, &folded[..c]);
+    } else {
+        depthwise_columns::<2>(src, s, os, out, layer, &d, &folded[..c]);
     }
     Ok(os)
 }
 
 /// [`ops::pointwise`], fast: [`wide::pointwise`] where [`wide::ENABLED`], else
-/// The stride-1 depthwise of [`depthwise3x3_mcu`], one channel at a time along each output
-/// row, on column sums: input column `j` of the three rows gives one partial sum per kernel
-/// column, `a_kx(j) = Σ_ky w(ky, kx)·x(ky, j)`, and output `ox` is
-/// `a_0(ox − 1) + a_1(ox) + a_2(ox + 1)`, so each input value is loaded once per output row
-/// and the nine weights of the channel stay in registers. With the zero point folded into the
-/// bias (`folded`), a padding tap contributes `w·z`: padding columns add the per-`kx` sums
+/// The depthwise of [`depthwise3x3_mcu`], one channel at a time along each output row, on
+/// column sums: input column `j` of the three rows gives one partial sum per kernel column,
+/// `a_kx(j) = Σ_ky w(ky, kx)·x(ky, j)`, and output `ox` is `a_0(j − 1) + a_1(j) + a_2(j + 1)`
+/// with `j = st·ox`, so each input value is loaded once per output row and the nine weights of
+/// the channel stay in registers (stride 2: an even column gives `a_1` of one output, an odd
+/// one `a_2` of that output and `a_0` of the next). With the zero point folded into the bias
+/// (`folded`), a padding tap contributes `w·z`: padding columns add the per-`kx` sums
 /// `z·Σ_ky w`, padding rows (above the first, below the last) `z·Σ_kx w` to the bias, and their
 /// weights are zero (the row read in their place is the centre row).
-fn depthwise_s1_columns(
+fn depthwise_columns<const ST: usize>(
     src: &[i8],
     s: Shape,
+    os: Shape,
     out: &mut [i8],
     layer: &Layer<'_>,
     d: &Decoded,
     folded: &[i32],
 ) {
-    let (c, w, h) = (s.c, s.w, s.h);
-    let row = w * c;
+    let (c, h, st) = (s.c, s.h, ST);
+    let row = s.w * c;
+    let orow_len = os.w * c;
     let zp = layer.in_zp;
     let wt = &layer.weights[..9 * c];
-    for oy in 0..h {
-        let valid = [oy >= 1, true, oy + 1 < h];
+    for oy in 0..os.h {
+        // Input rows st·oy − 1 ‥ st·oy + 1; the centre one always exists.
+        let cy = st * oy;
+        let valid = [cy >= 1, true, cy + 1 < h];
         let rows: [&[i8]; 3] = core::array::from_fn(|ky| {
-            let iy = if valid[ky] { oy + ky - 1 } else { oy };
+            let iy = if valid[ky] { cy + ky - 1 } else { cy };
             &src[iy * row..(iy + 1) * row]
         });
-        let orow = &mut out[oy * row..(oy + 1) * row];
+        let orow = &mut out[oy * orow_len..(oy + 1) * orow_len];
         for (ch, &fc) in folded.iter().enumerate() {
             let mut k = [0i32; 9];
             let mut f = fc;
@@ -559,6 +504,21 @@ fn depthwise_s1_columns(
                 .zip(rows[1].chunks_exact(c))
                 .zip(rows[2].chunks_exact(c))
                 .map(|((a, b), e)| (i32::from(a[ch]), i32::from(b[ch]), i32::from(e[ch])));
+            if st == 2 {
+                let mut outs = orow.chunks_exact_mut(c);
+                // `cur`: the output at the even column's left, without its kx 1, 2 terms.
+                let mut cur = f.wrapping_add(pad[0]);
+                while let (Some((x0, x1, x2)), Some(o)) = (cols.next(), outs.next()) {
+                    cur = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
+                    if let Some((x0, x1, x2)) = cols.next() {
+                        emit(o, cur.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
+                        cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
+                    } else {
+                        emit(o, cur.wrapping_add(pad[2]));
+                    }
+                }
+                continue;
+            }
             let Some((x0, x1, x2)) = cols.next() else {
                 continue;
             };
@@ -679,10 +639,13 @@ pub fn pointwise_mcu(
             if let [v] = rest {
                 xs[kp - 1] = pack_i16(i32::from(*v) - zp, 0);
             }
-            // The network's widths with the pair count a constant (the reduction unrolled, its
-            // loads at fixed offsets); any other through the run-time loop.
+            // The network's widths (48, 16 and 4 input channels) with the pair count a constant
+            // (the reduction unrolled, its loads at fixed offsets); any other through the
+            // run-time loop.
             match kp {
                 24 => project_pairs_k::<24>(wp, xs, &d, &layer.out, o),
+                8 => project_pairs_k::<8>(wp, xs, &d, &layer.out, o),
+                2 => project_pairs_k::<2>(wp, xs, &d, &layer.out, o),
                 _ => project_pairs(wp, xs, &d, &layer.out, o),
             }
         }
