@@ -176,7 +176,9 @@ fn conv3x3_impl<T: Activation>(
     let os = ops::check_3x3(src, row_stride, s, out, cout, wlen, layer)?;
     let k = 9 * cin;
     let kp = k.div_ceil(2);
-    if kp * cout <= MAX_CONV_PAIR_WEIGHTS {
+    if cin == 1 {
+        stem_columns(src, row_stride, s, os, out, cout, layer, &d);
+    } else if kp * cout <= MAX_CONV_PAIR_WEIGHTS {
         conv3x3_pairs(src, row_stride, s, os, out, cout, layer, &d);
     } else {
         conv3x3_bytes(src, row_stride, s, os, out, cout, layer, &d);
@@ -275,8 +277,7 @@ fn centred_border<T: Activation>(
 
 /// [`conv3x3_impl`] on packed `i16` pairs, as [`pointwise_mcu`]: the weights of each output
 /// channel and each pixel's centred patch (flattened `(ky, kx, ci)`, a zero after an odd
-/// length) two values to a word, so one word load feeds two multiply-accumulates. The
-/// one-channel stem builds its five words straight from the three image rows.
+/// length) two values to a word, so one word load feeds two multiply-accumulates.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)] // its buffers are not added to the caller's frame
 fn conv3x3_pairs<T: Activation>(
@@ -297,24 +298,9 @@ fn conv3x3_pairs<T: Activation>(
     let mut patch = [0i16; 2 * MAX_CONV_PAIR_WEIGHTS];
     let mut xs = [0u32; MAX_CONV_PAIR_WEIGHTS];
     let xs = &mut xs[..kp];
-    let (st, zp) = (layer.stride, layer.in_zp);
     for oy in 0..os.h {
         for ox in 0..os.w {
             let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
-            let inside = oy * st >= 1 && oy * st + 1 < s.h && ox * st >= 1 && ox * st + 1 < s.w;
-            if s.c == 1 && inside {
-                let b = (oy * st - 1) * row_stride + ox * st - 1;
-                let c = |r: usize, x: usize| src[b + r * row_stride + x].v() - zp;
-                let w5 = [
-                    pack_i16(c(0, 0), c(0, 1)),
-                    pack_i16(c(0, 2), c(1, 0)),
-                    pack_i16(c(1, 1), c(1, 2)),
-                    pack_i16(c(2, 0), c(2, 1)),
-                    pack_i16(c(2, 2), 0),
-                ];
-                project_pairs_k::<5>(wp, &w5, d, &layer.out, o);
-                continue;
-            }
             if !centred_interior(src, row_stride, s, layer, oy, ox, &mut patch[..k]) {
                 centred_border(src, row_stride, s, layer, oy, ox, &mut patch[..k]);
             }
@@ -459,84 +445,162 @@ fn depthwise_columns<const ST: usize>(
     d: &Decoded,
     folded: &[i32],
 ) {
-    let (c, h, st) = (s.c, s.h, ST);
-    let row = s.w * c;
-    let orow_len = os.w * c;
-    let zp = layer.in_zp;
+    let c = s.c;
     let wt = &layer.weights[..9 * c];
-    for oy in 0..os.h {
-        // Input rows st·oy − 1 ‥ st·oy + 1; the centre one always exists.
-        let cy = st * oy;
-        let valid = [cy >= 1, true, cy + 1 < h];
-        let rows: [&[i8]; 3] = core::array::from_fn(|ky| {
-            let iy = if valid[ky] { cy + ky - 1 } else { cy };
-            &src[iy * row..(iy + 1) * row]
-        });
-        let orow = &mut out[oy * orow_len..(oy + 1) * orow_len];
-        for (ch, &fc) in folded.iter().enumerate() {
-            let mut k = [0i32; 9];
-            let mut f = fc;
-            let mut pad = [0i32; 3];
-            for (ky, &ok) in valid.iter().enumerate() {
-                for kx in 0..3 {
-                    let v = w8(wt[(3 * ky + kx) * c + ch]);
-                    if ok {
-                        k[3 * ky + kx] = v;
-                        pad[kx] = pad[kx].wrapping_add(zp.wrapping_mul(v));
-                    } else {
-                        f = f.wrapping_add(zp.wrapping_mul(v));
+    let cols = Columns {
+        px: c,
+        n: c,
+        chan: |ch| ch,
+        weight: |ch, t| w8(wt[t * c + ch]),
+        folded: |ch| folded[ch],
+    };
+    cols.run::<i8, ST>(src, s.w * c, s, os, out, layer, d);
+}
+
+/// A 3×3 layer whose output channel reads one input channel: a depthwise layer, or a
+/// convolution of a one-channel input (the stem). `px` input and `n` output values per pixel;
+/// output channel `co` reads input channel `chan(co)` with tap `t = 3·ky + kx` weighted
+/// `weight(co, t)`, from the bias `folded(co)` with the zero point folded in.
+struct Columns<C, W, F> {
+    px: usize,
+    n: usize,
+    chan: C,
+    weight: W,
+    folded: F,
+}
+
+impl<C, W, F> Columns<C, W, F>
+where
+    C: Fn(usize) -> usize,
+    W: Fn(usize, usize) -> i32,
+    F: Fn(usize) -> i32,
+{
+    /// Every output row, one channel at a time (see [`depthwise_columns`]).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn run<T: Activation, const ST: usize>(
+        &self,
+        src: &[T],
+        row_stride: usize,
+        s: Shape,
+        os: Shape,
+        out: &mut [i8],
+        layer: &Layer<'_>,
+        d: &Decoded,
+    ) {
+        let (h, st, px, n) = (s.h, ST, self.px, self.n);
+        let row = s.w * px;
+        let orow_len = os.w * n;
+        let zp = layer.in_zp;
+        for oy in 0..os.h {
+            // Input rows st·oy − 1 ‥ st·oy + 1; the centre one always exists.
+            let cy = st * oy;
+            let valid = [cy >= 1, true, cy + 1 < h];
+            let rows: [&[T]; 3] = core::array::from_fn(|ky| {
+                let iy = if valid[ky] { cy + ky - 1 } else { cy };
+                &src[iy * row_stride..iy * row_stride + row]
+            });
+            let orow = &mut out[oy * orow_len..(oy + 1) * orow_len];
+            for co in 0..n {
+                let ci = (self.chan)(co);
+                let mut k = [0i32; 9];
+                let mut f = (self.folded)(co);
+                let mut pad = [0i32; 3];
+                for (ky, &ok) in valid.iter().enumerate() {
+                    for kx in 0..3 {
+                        let v = (self.weight)(co, 3 * ky + kx);
+                        if ok {
+                            k[3 * ky + kx] = v;
+                            pad[kx] = pad[kx].wrapping_add(zp.wrapping_mul(v));
+                        } else {
+                            f = f.wrapping_add(zp.wrapping_mul(v));
+                        }
                     }
                 }
-            }
-            // The nine weights as five packed pairs (fewer registers than nine words; each
-            // product is one `smla<x>b` on the Cortex-M7). |w·x| ≤ 128², so no sum overflows.
-            let kp = [
-                pack_i16(k[0], k[1]),
-                pack_i16(k[2], k[3]),
-                pack_i16(k[4], k[5]),
-                pack_i16(k[6], k[7]),
-                pack_i16(k[8], 0),
-            ];
-            let (lo, hi) = (|i: usize| lo16(kp[i]), |i: usize| hi16(kp[i]));
-            let emit = |o: &mut [i8], a: i32| o[ch] = d.out(ch, a, &layer.out);
-            let mut cols = rows[0]
-                .chunks_exact(c)
-                .zip(rows[1].chunks_exact(c))
-                .zip(rows[2].chunks_exact(c))
-                .map(|((a, b), e)| (i32::from(a[ch]), i32::from(b[ch]), i32::from(e[ch])));
-            if st == 2 {
-                let mut outs = orow.chunks_exact_mut(c);
-                // `cur`: the output at the even column's left, without its kx 1, 2 terms.
-                let mut cur = f.wrapping_add(pad[0]);
-                while let (Some((x0, x1, x2)), Some(o)) = (cols.next(), outs.next()) {
-                    cur = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
-                    if let Some((x0, x1, x2)) = cols.next() {
-                        emit(o, cur.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
-                        cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
-                    } else {
-                        emit(o, cur.wrapping_add(pad[2]));
+                // The nine weights as five packed pairs (fewer registers than nine words; each
+                // product is one `smla<x>b` on the Cortex-M7). |w·x| ≤ 128·255, so no column's
+                // three products overflow.
+                let kp = [
+                    pack_i16(k[0], k[1]),
+                    pack_i16(k[2], k[3]),
+                    pack_i16(k[4], k[5]),
+                    pack_i16(k[6], k[7]),
+                    pack_i16(k[8], 0),
+                ];
+                let (lo, hi) = (|i: usize| lo16(kp[i]), |i: usize| hi16(kp[i]));
+                let emit = |o: &mut [i8], a: i32| o[co] = d.out(co, a, &layer.out);
+                let mut cols = rows[0]
+                    .chunks_exact(px)
+                    .zip(rows[1].chunks_exact(px))
+                    .zip(rows[2].chunks_exact(px))
+                    .map(|((a, b), e)| (a[ci].v(), b[ci].v(), e[ci].v()));
+                let mut outs = orow.chunks_exact_mut(n);
+                if st == 2 {
+                    // `cur`: the output at the even column's left, without its kx 1, 2 terms.
+                    let mut cur = f.wrapping_add(pad[0]);
+                    while let (Some((x0, x1, x2)), Some(o)) = (cols.next(), outs.next()) {
+                        cur = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
+                        if let Some((x0, x1, x2)) = cols.next() {
+                            emit(o, cur.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
+                            cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
+                        } else {
+                            emit(o, cur.wrapping_add(pad[2]));
+                        }
                     }
+                    continue;
                 }
-                continue;
-            }
-            let Some((x0, x1, x2)) = cols.next() else {
-                continue;
-            };
-            // `prev`: output j − 1 without its kx 2 term; `cur`: output j, its kx 0 term.
-            let mut prev = f
-                .wrapping_add(pad[0])
-                .wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
-            let mut cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
-            let mut outs = orow.chunks_exact_mut(c);
-            for ((x0, x1, x2), o) in cols.zip(outs.by_ref()) {
-                emit(o, prev.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
-                prev = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
-                cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
-            }
-            if let Some(o) = outs.next() {
-                emit(o, prev.wrapping_add(pad[2]));
+                let Some((x0, x1, x2)) = cols.next() else {
+                    continue;
+                };
+                // `prev`: output j − 1 without its kx 2 term; `cur`: output j, its kx 0 term.
+                let mut prev = f
+                    .wrapping_add(pad[0])
+                    .wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
+                let mut cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
+                for ((x0, x1, x2), o) in cols.zip(outs.by_ref()) {
+                    emit(o, prev.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
+                    prev = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
+                    cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
+                }
+                if let Some(o) = outs.next() {
+                    emit(o, prev.wrapping_add(pad[2]));
+                }
             }
         }
+    }
+}
+
+/// [`conv3x3_impl`] of a one-channel input (the stem on the image) on column sums, as
+/// [`depthwise_columns`] with every output channel reading channel 0.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn stem_columns<T: Activation>(
+    src: &[T],
+    row_stride: usize,
+    s: Shape,
+    os: Shape,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+    d: &Decoded,
+) {
+    let wt = &layer.weights[..9 * cout];
+    let weight = |co: usize, t: usize| w8(wt[co * 9 + t]);
+    let zp = layer.in_zp;
+    let cols = Columns {
+        px: 1,
+        n: cout,
+        chan: |_| 0,
+        weight,
+        folded: |co| {
+            let sw = (0..9).fold(0i32, |a, t| a.wrapping_add(weight(co, t)));
+            d.bias[co].wrapping_sub(zp.wrapping_mul(sw))
+        },
+    };
+    if layer.stride == 1 {
+        cols.run::<T, 1>(src, row_stride, s, os, out, layer, d);
+    } else {
+        cols.run::<T, 2>(src, row_stride, s, os, out, layer, d);
     }
 }
 
