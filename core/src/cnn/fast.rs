@@ -492,6 +492,7 @@ where
         let row = s.w * px;
         let orow_len = os.w * n;
         let zp = layer.in_zp;
+        let mut buf = [0i32; COLUMN_ROW];
         for oy in 0..os.h {
             // Input rows st·oy − 1 ‥ st·oy + 1; the centre one always exists.
             let cy = st * oy;
@@ -527,47 +528,85 @@ where
                     pack_i16(k[6], k[7]),
                     pack_i16(k[8], 0),
                 ];
-                let (lo, hi) = (|i: usize| lo16(kp[i]), |i: usize| hi16(kp[i]));
-                let emit = |o: &mut [i8], a: i32| o[co] = d.out(co, a, &layer.out);
-                let mut cols = rows[0]
+                let cols = rows[0]
                     .chunks_exact(px)
                     .zip(rows[1].chunks_exact(px))
                     .zip(rows[2].chunks_exact(px))
                     .map(|((a, b), e)| (a[ci].v(), b[ci].v(), e[ci].v()));
-                let mut outs = orow.chunks_exact_mut(n);
-                if st == 2 {
-                    // `cur`: the output at the even column's left, without its kx 1, 2 terms.
-                    let mut cur = f.wrapping_add(pad[0]);
-                    while let (Some((x0, x1, x2)), Some(o)) = (cols.next(), outs.next()) {
-                        cur = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
-                        if let Some((x0, x1, x2)) = cols.next() {
-                            emit(o, cur.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
-                            cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
-                        } else {
-                            emit(o, cur.wrapping_add(pad[2]));
+                let outs = orow.chunks_exact_mut(n).map(|o| &mut o[co]);
+                if os.w <= COLUMN_ROW && d.hi {
+                    // Accumulators first, then one requantisation pass with the channel's
+                    // parameters in registers (one pass doing both spilled them).
+                    let mut acc = buf.iter_mut();
+                    column_row::<ST>(cols, &kp, f, pad, |a| {
+                        if let Some(v) = acc.next() {
+                            *v = a;
                         }
+                    });
+                    let (mant, sh) = (d.mult[co].mantissa as u32, u32::from(d.sh[co]));
+                    let q = &layer.out;
+                    let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
+                    for (o, &a) in outs.zip(&buf[..os.w]) {
+                        *o = (wide::rq_hi(a, mant, sh) + z).clamp(lo, up) as i8;
                     }
-                    continue;
-                }
-                let Some((x0, x1, x2)) = cols.next() else {
-                    continue;
-                };
-                // `prev`: output j − 1 without its kx 2 term; `cur`: output j, its kx 0 term.
-                let mut prev = f
-                    .wrapping_add(pad[0])
-                    .wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
-                let mut cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
-                for ((x0, x1, x2), o) in cols.zip(outs.by_ref()) {
-                    emit(o, prev.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
-                    prev = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
-                    cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
-                }
-                if let Some(o) = outs.next() {
-                    emit(o, prev.wrapping_add(pad[2]));
+                } else {
+                    let mut outs = outs;
+                    column_row::<ST>(cols, &kp, f, pad, |a| {
+                        if let Some(o) = outs.next() {
+                            *o = d.out(co, a, &layer.out);
+                        }
+                    });
                 }
             }
         }
     }
+}
+
+/// Output rows up to this many pixels are accumulated into a stack buffer (1 KiB) before
+/// they are requantised; wider ones are requantised as they are summed.
+const COLUMN_ROW: usize = 256;
+
+/// One output row of one channel on column sums: `cols` yields each input column's three
+/// values (top, centre, bottom row), `kp` the channel's weights as packed pairs (padding rows
+/// zeroed), `f` its bias with the zero point folded in, `pad` a padding column's term per `kx`;
+/// `sink` receives the accumulators left to right (one per output pixel).
+#[inline(always)]
+fn column_row<const ST: usize>(
+    mut cols: impl Iterator<Item = (i32, i32, i32)>,
+    kp: &[u32; 5],
+    f: i32,
+    pad: [i32; 3],
+    mut sink: impl FnMut(i32),
+) {
+    let (lo, hi) = (|i: usize| lo16(kp[i]), |i: usize| hi16(kp[i]));
+    if ST == 2 {
+        // `cur`: the output at the even column's left, without its kx 1, 2 terms.
+        let mut cur = f.wrapping_add(pad[0]);
+        while let Some((x0, x1, x2)) = cols.next() {
+            cur = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
+            if let Some((x0, x1, x2)) = cols.next() {
+                sink(cur.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
+                cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
+            } else {
+                sink(cur.wrapping_add(pad[2]));
+            }
+        }
+        return;
+    }
+    let Some((x0, x1, x2)) = cols.next() else {
+        return;
+    };
+    // `prev`: output j − 1 without its kx 2 term; `cur`: output j, its kx 0 term.
+    let mut prev = f
+        .wrapping_add(pad[0])
+        .wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
+    let mut cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
+    for (x0, x1, x2) in cols {
+        sink(prev.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
+        prev = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
+        cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
+    }
+    sink(prev.wrapping_add(pad[2]));
 }
 
 /// [`conv3x3_impl`] of a one-channel input (the stem on the image) on column sums, as
