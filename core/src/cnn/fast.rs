@@ -298,6 +298,7 @@ fn conv3x3_pairs<T: Activation>(
     let mut patch = [0i16; 2 * MAX_CONV_PAIR_WEIGHTS];
     let mut xs = [0u32; MAX_CONV_PAIR_WEIGHTS];
     let xs = &mut xs[..kp];
+    let mut acc = [0i32; MAX_FAST_CHANNELS];
     for oy in 0..os.h {
         for ox in 0..os.w {
             let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
@@ -309,7 +310,9 @@ fn conv3x3_pairs<T: Activation>(
             for (x, v) in xs.iter_mut().zip(pairs) {
                 *x = pack_i16(i32::from(v[0]), i32::from(v[1]));
             }
-            project_pairs(wp, xs, d, &layer.out, o);
+            let acc = &mut acc[..cout];
+            project_pairs(wp, xs, acc);
+            requant_pixel(d, &layer.out, acc, o);
         }
     }
 }
@@ -731,6 +734,7 @@ pub fn pointwise_mcu(
         let wp = &wp[..kp * cout];
         let mut xs = [0u32; MAX_FAST_CHANNELS / 2];
         let xs = &mut xs[..kp];
+        let mut acc = [0i32; MAX_FAST_CHANNELS];
         for (px, o) in src[..n_in]
             .chunks_exact(cin)
             .zip(out[..n_out].chunks_exact_mut(cout))
@@ -745,12 +749,14 @@ pub fn pointwise_mcu(
             // The network's widths (48, 16 and 4 input channels) with the pair count a constant
             // (the reduction unrolled, its loads at fixed offsets); any other through the
             // run-time loop.
+            let acc = &mut acc[..cout];
             match kp {
-                24 => project_pairs_k::<24>(wp, xs, &d, &layer.out, o),
-                8 => project_pairs_k::<8>(wp, xs, &d, &layer.out, o),
-                2 => project_pairs_k::<2>(wp, xs, &d, &layer.out, o),
-                _ => project_pairs(wp, xs, &d, &layer.out, o),
+                24 => project_pairs_k::<24>(wp, xs, acc),
+                8 => project_pairs_k::<8>(wp, xs, acc),
+                2 => project_pairs_k::<2>(wp, xs, acc),
+                _ => project_pairs(wp, xs, acc),
             }
+            requant_pixel(&d, &layer.out, acc, o);
         }
         return Ok(os);
     }
@@ -822,63 +828,67 @@ fn emit(d: &Decoded, q: &ops::OutQuant, out: &mut [i8], co: usize, a: i32) {
 
 /// [`project_pairs`] for `KP` pairs per row.
 #[inline(always)]
-fn project_pairs_k<const KP: usize>(
-    wp: &[u32],
-    xs: &[u32],
-    d: &Decoded,
-    q: &ops::OutQuant,
-    out: &mut [i8],
-) {
+fn project_pairs_k<const KP: usize>(wp: &[u32], xs: &[u32], acc: &mut [i32]) {
     let Ok(xs) = <&[u32; KP]>::try_from(xs) else {
-        return project_pairs(wp, xs, d, q, out);
+        return project_pairs(wp, xs, acc);
     };
     let (rows, _) = wp.as_chunks::<KP>();
     let mut pairs = rows.chunks_exact(2);
-    let mut co = 0;
-    for r in pairs.by_ref() {
+    let mut dst = acc.chunks_exact_mut(2);
+    for (r, d) in pairs.by_ref().zip(dst.by_ref()) {
         let (mut a0, mut a1) = (0i32, 0i32);
         for k in 0..KP {
             a0 = pair_mac(a0, xs[k], r[0][k]);
             a1 = pair_mac(a1, xs[k], r[1][k]);
         }
-        for (j, a) in [a0, a1].into_iter().enumerate() {
-            emit(d, q, out, co + j, a);
-        }
-        co += 2;
+        d[0] = a0;
+        d[1] = a1;
     }
-    if let [r] = pairs.remainder() {
-        emit(
-            d,
-            q,
-            out,
-            co,
-            (0..KP).fold(0, |a, k| pair_mac(a, xs[k], r[k])),
-        );
+    if let ([r], [d]) = (pairs.remainder(), dst.into_remainder()) {
+        *d = (0..KP).fold(0, |a, k| pair_mac(a, xs[k], r[k]));
     }
 }
 
-/// [`project`] on packed pairs: `wp` holds `cout` rows of `xs.len()` weight pairs; output
-/// channels two at a time (one pass over the pixel's pairs per two rows).
+/// The dot products of a pixel's packed pairs `xs` with `acc.len()` rows of `xs.len()` weight
+/// pairs in `wp`, into `acc`; two rows at a time (one pass over the pixel's pairs per two
+/// rows).
 #[inline(always)]
-fn project_pairs(wp: &[u32], xs: &[u32], d: &Decoded, q: &ops::OutQuant, out: &mut [i8]) {
+fn project_pairs(wp: &[u32], xs: &[u32], acc: &mut [i32]) {
     let kp = xs.len();
     let mut rows = wp.chunks_exact(2 * kp);
-    let mut co = 0;
-    for r in rows.by_ref() {
+    let mut dst = acc.chunks_exact_mut(2);
+    for (r, d) in rows.by_ref().zip(dst.by_ref()) {
         let (w0, w1) = r.split_at(kp);
         let (mut a0, mut a1) = (0i32, 0i32);
         for ((&x, &p0), &p1) in xs.iter().zip(w0).zip(w1) {
             a0 = pair_mac(a0, x, p0);
             a1 = pair_mac(a1, x, p1);
         }
-        for (j, a) in [a0, a1].into_iter().enumerate() {
-            emit(d, q, out, co + j, a);
-        }
-        co += 2;
+        d[0] = a0;
+        d[1] = a1;
     }
-    if let Some(w0) = rows.remainder().get(..kp) {
-        let a = xs.iter().zip(w0).fold(0, |a, (&x, &p)| pair_mac(a, x, p));
-        emit(d, q, out, co, a);
+    if let (Some(w0), [d]) = (rows.remainder().get(..kp), dst.into_remainder()) {
+        *d = xs.iter().zip(w0).fold(0, |a, (&x, &p)| pair_mac(a, x, p));
+    }
+}
+
+/// A pixel's outputs from its dot products `acc` (one per output channel): one pass after the
+/// products, so the reduction loops keep their registers and this one the layer's output
+/// parameters.
+#[inline(always)]
+fn requant_pixel(d: &Decoded, q: &ops::OutQuant, acc: &[i32], out: &mut [i8]) {
+    if d.hi {
+        let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
+        let n = acc.len();
+        let params = d.bias[..n].iter().zip(&d.mult[..n]).zip(&d.sh[..n]);
+        for ((o, &a), ((&b, m), &sh)) in out.iter_mut().zip(acc).zip(params) {
+            let v = wide::rq_hi_nb(b.wrapping_add(a), m.mantissa as u32, u32::from(sh));
+            *o = (v + z).clamp(lo, up) as i8;
+        }
+    } else {
+        for (co, &a) in acc.iter().enumerate() {
+            emit(d, q, out, co, a);
+        }
     }
 }
 

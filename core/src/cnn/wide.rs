@@ -63,6 +63,18 @@ pub(crate) fn rq_hi(x: i32, mant: u32, sh: u32) -> i32 {
     }
 }
 
+/// [`rq_hi`] with the sign restored without a branch (`s` = 0 or −1, `(q ^ s) − s` = `±q`):
+/// fewer Cortex-M7 instructions in the pointwise requantisation pass, more in the column
+/// kernel's, so each uses its own.
+#[inline(always)]
+pub(crate) fn rq_hi_nb(x: i32, mant: u32, sh: u32) -> i32 {
+    let p = u64::from(x.unsigned_abs()) * u64::from(mant);
+    let k = ((p >> 32) as u32) >> (sh & 31);
+    let q = ((k + 1) >> 1) as i32;
+    let s = x >> 31;
+    (q ^ s) - s
+}
+
 /// [`super::quant::requantize`] for any valid multiplier, branchless: `s = 30 − shift ∈ [0, 61]`.
 #[inline(always)]
 pub(crate) fn rq_any(x: i32, mant: u32, s: u32) -> i32 {
@@ -590,6 +602,7 @@ mod tests {
             prop_assert_eq!(rq_any(x, mantissa as u32, s), quant::requantize(x, m));
             if s >= 32 {
                 prop_assert_eq!(rq_hi(x, mantissa as u32, s - 32), quant::requantize(x, m));
+                prop_assert_eq!(rq_hi_nb(x, mantissa as u32, s - 32), quant::requantize(x, m));
             }
         }
     }
@@ -615,6 +628,10 @@ mod tests {
                     assert_eq!(rq_any(x, mantissa as u32, s), quant::requantize(x, m));
                     if s >= 32 {
                         assert_eq!(rq_hi(x, mantissa as u32, s - 32), quant::requantize(x, m));
+                        assert_eq!(
+                            rq_hi_nb(x, mantissa as u32, s - 32),
+                            quant::requantize(x, m)
+                        );
                     }
                 }
             }
