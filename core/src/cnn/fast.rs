@@ -160,7 +160,11 @@ fn dot(w: &[u8], x: &[i16]) -> i32 {
     acc
 }
 
-fn conv3x3_impl<T: Activation>(
+/// [`ops::conv3x3`] on the `u8` image or an int8 tensor, the register-lean kernel (the
+/// Cortex-M7's; AArch64's for the int8 head): a one-channel input on column sums, as the
+/// depthwise kernel; others on packed `i16` pairs up to 256 weight pairs, beyond that on a
+/// centred `i16` patch per pixel.
+pub fn conv3x3_mcu<T: Activation>(
     src: &[T],
     row_stride: usize,
     s: Shape,
@@ -186,7 +190,7 @@ fn conv3x3_impl<T: Activation>(
     Ok(os)
 }
 
-/// [`conv3x3_impl`] for layers too large to pack: a centred `i16` patch per pixel, one dot
+/// [`conv3x3_mcu`] for layers too large to pack: a centred `i16` patch per pixel, one dot
 /// product per output channel.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)] // its buffers are not added to the caller's frame
@@ -214,7 +218,7 @@ fn conv3x3_bytes<T: Activation>(
     }
 }
 
-/// Largest 3×3 convolution (`⌈9·cin/2⌉ · cout` weight pairs) [`conv3x3_impl`] packs into
+/// Largest 3×3 convolution (`⌈9·cin/2⌉ · cout` weight pairs) [`conv3x3_mcu`] packs into
 /// pairs on the stack (1 KiB, as much again for the pixel's pairs and its centred patch; the
 /// reference network's stem has 5 · 4, its head 36 · 1).
 const MAX_CONV_PAIR_WEIGHTS: usize = 256;
@@ -275,7 +279,7 @@ fn centred_border<T: Activation>(
     }
 }
 
-/// [`conv3x3_impl`] on packed `i16` pairs, as [`pointwise_mcu`]: the weights of each output
+/// [`conv3x3_mcu`] on packed `i16` pairs, as [`pointwise_mcu`]: the weights of each output
 /// channel and each pixel's centred patch (flattened `(ky, kx, ci)`, a zero after an odd
 /// length) two values to a word, so one word load feeds two multiply-accumulates.
 #[allow(clippy::too_many_arguments)]
@@ -318,7 +322,7 @@ fn conv3x3_pairs<T: Activation>(
 }
 
 /// [`ops::conv3x3`] on the `u8` image, fast: [`wide::conv3x3_image`] where
-/// [`wide::ENABLED`], else [`conv3x3_image_mcu`].
+/// [`wide::ENABLED`], else [`conv3x3_mcu`].
 pub fn conv3x3_image(
     src: &[u8],
     row_stride: usize,
@@ -334,20 +338,8 @@ pub fn conv3x3_image(
     if wide::ENABLED {
         wide::conv3x3_image(src, row_stride, s, out, cout, layer)
     } else {
-        conv3x3_image_mcu(src, row_stride, s, out, cout, layer)
+        conv3x3_mcu(src, row_stride, s, out, cout, layer)
     }
-}
-
-/// [`ops::conv3x3`] on the `u8` image, the register-lean kernel (Cortex-M7).
-pub fn conv3x3_image_mcu(
-    src: &[u8],
-    row_stride: usize,
-    s: Shape,
-    out: &mut [i8],
-    cout: usize,
-    layer: &Layer<'_>,
-) -> Result<Shape, KernelError> {
-    conv3x3_impl(src, row_stride, s, out, cout, layer)
 }
 
 /// [`ops::conv3x3`] on an int8 tensor, fast.
@@ -364,18 +356,6 @@ pub fn conv3x3(
         return r;
     }
     conv3x3_mcu(src, row_stride, s, out, cout, layer)
-}
-
-/// [`ops::conv3x3`] on an int8 tensor, the register-lean kernel (Cortex-M7; also AArch64's).
-pub fn conv3x3_mcu(
-    src: &[i8],
-    row_stride: usize,
-    s: Shape,
-    out: &mut [i8],
-    cout: usize,
-    layer: &Layer<'_>,
-) -> Result<Shape, KernelError> {
-    conv3x3_impl(src, row_stride, s, out, cout, layer)
 }
 
 /// [`ops::depthwise3x3`], fast: [`wide::depthwise3x3`] where [`wide::ENABLED`], else
@@ -398,7 +378,7 @@ pub fn depthwise3x3(
 }
 
 /// [`ops::depthwise3x3`], register-lean (Cortex-M7): channel by channel along each output row
-/// ([`depthwise_columns`]).
+/// on column sums.
 #[inline(never)] // its buffers are not added to the caller's frame
 pub fn depthwise3x3_mcu(
     src: &[i8],
@@ -612,7 +592,7 @@ fn column_row<const ST: usize>(
     sink(prev.wrapping_add(pad[2]));
 }
 
-/// [`conv3x3_impl`] of a one-channel input (the stem on the image) on column sums, as
+/// [`conv3x3_mcu`] of a one-channel input (the stem on the image) on column sums, as
 /// [`depthwise_columns`] with every output channel reading channel 0.
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]

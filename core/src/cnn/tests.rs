@@ -647,7 +647,7 @@ proptest! {
         let (mut a, mut b, mut c) = (vec![0i8; n], vec![0i8; n], vec![0i8; n]);
         ops::conv3x3(&img, w + 3, s1, &mut a, cout, &layer).unwrap();
         wide::conv3x3_image(&img, w + 3, s1, &mut b, cout, &layer).unwrap();
-        fast::conv3x3_image_mcu(&img, w + 3, s1, &mut c, cout, &layer).unwrap();
+        fast::conv3x3_mcu(&img, w + 3, s1, &mut c, cout, &layer).unwrap();
         prop_assert_eq!(&a, &b);
         prop_assert_eq!(&a, &c);
         // The residual add, out of place and in place, with random multipliers.

@@ -415,10 +415,10 @@ pub fn conv3x3_image(
 ) -> Result<Shape, KernelError> {
     let os = ops::check_3x3(src, row_stride, s, out, cout, 9 * cout, layer)?;
     if s.c != 1 || layer.in_zp != 0 || cout > MAX_WIDE_CHANNELS || os.w > MAX_STEM_ROW {
-        return fast::conv3x3_image_mcu(src, row_stride, s, out, cout, layer);
+        return fast::conv3x3_mcu(src, row_stride, s, out, cout, layer);
     }
     let Some(rq) = Requant::new(layer, cout, 0, |_| 0) else {
-        return fast::conv3x3_image_mcu(src, row_stride, s, out, cout, layer);
+        return fast::conv3x3_mcu(src, row_stride, s, out, cout, layer);
     };
     let (ow, st) = (os.w, layer.stride);
     // taps[ky][kx][ox] = image[oy·st + ky − 1][ox·st + kx − 1], 0 outside.
