@@ -178,49 +178,17 @@ pub fn conv3x3_mcu<T: Activation>(
     };
     let wlen = cout.checked_mul(9 * cin).ok_or(KernelError)?;
     let os = ops::check_3x3(src, row_stride, s, out, cout, wlen, layer)?;
-    let k = 9 * cin;
-    let kp = k.div_ceil(2);
     if cin == 1 {
         stem_columns(src, row_stride, s, os, out, cout, layer, &d);
-    } else if kp * cout <= MAX_CONV_PAIR_WEIGHTS {
-        conv3x3_pairs(src, row_stride, s, os, out, cout, layer, &d);
     } else {
-        conv3x3_bytes(src, row_stride, s, os, out, cout, layer, &d);
+        conv3x3_patches(src, row_stride, s, os, out, cout, layer, &d);
     }
     Ok(os)
 }
 
-/// [`conv3x3_mcu`] for layers too large to pack: a centred `i16` patch per pixel, one dot
-/// product per output channel.
-#[allow(clippy::too_many_arguments)]
-#[inline(never)] // its buffers are not added to the caller's frame
-fn conv3x3_bytes<T: Activation>(
-    src: &[T],
-    row_stride: usize,
-    s: Shape,
-    os: Shape,
-    out: &mut [i8],
-    cout: usize,
-    layer: &Layer<'_>,
-    d: &Decoded,
-) {
-    let k = 9 * s.c;
-    let mut patch = [0i16; 9 * MAX_FAST_CHANNELS];
-    let patch = &mut patch[..k];
-    for oy in 0..os.h {
-        for ox in 0..os.w {
-            if !centred_interior(src, row_stride, s, layer, oy, ox, patch) {
-                centred_border(src, row_stride, s, layer, oy, ox, patch);
-            }
-            let o = &mut out[(oy * os.w + ox) * cout..(oy * os.w + ox + 1) * cout];
-            project::<BLOCK>(layer.weights, patch, d, &layer.out, o);
-        }
-    }
-}
-
 /// Largest 3×3 convolution (`⌈9·cin/2⌉ · cout` weight pairs) [`conv3x3_mcu`] packs into
-/// pairs on the stack (1 KiB, as much again for the pixel's pairs and its centred patch; the
-/// reference network's stem has 5 · 4, its head 36 · 1).
+/// pairs on the stack (1 KiB, as much again for the pixel's pairs; the reference network's
+/// head has 36 · 1).
 const MAX_CONV_PAIR_WEIGHTS: usize = 256;
 
 /// Output pixel `(oy, ox)`'s centred patch (`x − z_in`, in `(ky, kx, ci)` order) when its
@@ -279,12 +247,13 @@ fn centred_border<T: Activation>(
     }
 }
 
-/// [`conv3x3_mcu`] on packed `i16` pairs, as [`pointwise_mcu`]: the weights of each output
-/// channel and each pixel's centred patch (flattened `(ky, kx, ci)`, a zero after an odd
-/// length) two values to a word, so one word load feeds two multiply-accumulates.
+/// [`conv3x3_mcu`] on each pixel's centred patch (flattened `(ky, kx, ci)`). Up to
+/// [`MAX_CONV_PAIR_WEIGHTS`], as [`pointwise_mcu`]: the weights of each output channel and the
+/// patch two values to a word (a zero after an odd length), so one word load feeds two
+/// multiply-accumulates; larger layers one dot product per output channel on the `i16` patch.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)] // its buffers are not added to the caller's frame
-fn conv3x3_pairs<T: Activation>(
+fn conv3x3_patches<T: Activation>(
     src: &[T],
     row_stride: usize,
     s: Shape,
@@ -296,12 +265,15 @@ fn conv3x3_pairs<T: Activation>(
 ) {
     let k = 9 * s.c;
     let kp = k.div_ceil(2);
+    let packed = kp * cout <= MAX_CONV_PAIR_WEIGHTS;
     let mut wp = [0u32; MAX_CONV_PAIR_WEIGHTS];
-    pack_rows(layer.weights, k, &mut wp[..kp * cout]);
-    let wp = &wp[..kp * cout];
-    let mut patch = [0i16; 2 * MAX_CONV_PAIR_WEIGHTS];
+    if packed {
+        pack_rows(layer.weights, k, &mut wp[..kp * cout]);
+    }
+    let wp = &wp[..if packed { kp * cout } else { 0 }];
+    // `patch[k]` is never written: an odd patch ends on a zero.
+    let mut patch = [0i16; 9 * MAX_FAST_CHANNELS + 1];
     let mut xs = [0u32; MAX_CONV_PAIR_WEIGHTS];
-    let xs = &mut xs[..kp];
     let mut acc = [0i32; MAX_FAST_CHANNELS];
     for oy in 0..os.h {
         for ox in 0..os.w {
@@ -309,7 +281,11 @@ fn conv3x3_pairs<T: Activation>(
             if !centred_interior(src, row_stride, s, layer, oy, ox, &mut patch[..k]) {
                 centred_border(src, row_stride, s, layer, oy, ox, &mut patch[..k]);
             }
-            // `patch[k]` is never written: an odd patch ends on a zero.
+            if !packed {
+                project::<BLOCK>(layer.weights, &patch[..k], d, &layer.out, o);
+                continue;
+            }
+            let xs = &mut xs[..kp];
             let (pairs, _) = patch[..2 * kp].as_chunks::<2>();
             for (x, v) in xs.iter_mut().zip(pairs) {
                 *x = pack_i16(i32::from(v[0]), i32::from(v[1]));
