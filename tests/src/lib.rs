@@ -231,6 +231,46 @@ pub fn check_firmware_memory(stdout: &str) -> usize {
     ram
 }
 
+/// Most `.text` of the firmware may differ from its golden size, in bytes per KiB (0.5 %).
+///
+/// Cargo hashes the absolute path of `core/` (outside `firmware-sim`'s workspace) into the core
+/// crate's metadata, and fat LTO's code layout depends on that hash: the same sources built at
+/// different paths were measured 120 bytes apart (of 232 KB). Every other section, the
+/// firmware's output and its peak stack are path-independent and compared exactly.
+pub const TEXT_SLACK_PER_KIB: u64 = 5;
+
+/// [`check_golden`] for [`section_sizes`] output: equal, except `.text` within
+/// [`TEXT_SLACK_PER_KIB`] of the golden size.
+pub fn check_sections_golden(name: &str, actual: &str) {
+    let path = repo_root().join("tests/golden").join(name);
+    let expected = if bless() {
+        None
+    } else {
+        std::fs::read_to_string(&path).ok()
+    };
+    let Some(expected) = expected else {
+        return check_golden(name, actual);
+    };
+    let parse = |t: &str| -> Vec<(String, u64)> {
+        t.lines()
+            .filter_map(|l| l.split_once(" = "))
+            .map(|(k, v)| (k.to_string(), v.trim().parse().unwrap_or(u64::MAX)))
+            .collect()
+    };
+    let (e, a) = (parse(&expected), parse(actual));
+    let names = |v: &[(String, u64)]| v.iter().map(|(k, _)| k.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&e), names(&a), "sections differ from {}", path.display());
+    for ((k, want), (_, got)) in e.iter().zip(&a) {
+        let slack = if k == ".text" { want * TEXT_SLACK_PER_KIB / 1024 } else { 0 };
+        assert!(
+            want.abs_diff(*got) <= slack,
+            "{k} = {got} B, golden {want} B (allowed ±{slack}) in {} (if the change is intended, \
+             rerun with IVSLAM_BLESS=1)",
+            path.display()
+        );
+    }
+}
+
 /// Sizes of the ELF sections that matter for a board: `.text`, `.rodata`, `.data`, `.bss`,
 /// `.uninit`, one `name = bytes` line each.
 pub fn section_sizes(elf: &Path) -> String {

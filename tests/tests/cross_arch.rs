@@ -1,8 +1,8 @@
 //! Determinism across architectures (DESIGN.md §5): the core's reference workloads give the
 //! same digests on x86-64 (this process), on the Cortex-M7 firmware under QEMU `mps2-an500`,
 //! and on AArch64 under qemu-user. Golden files pin the digests, the firmware's whole
-//! semihosting output and its section sizes; rerun with `IVSLAM_BLESS=1` after an intended
-//! change.
+//! semihosting output and its section sizes (`.text` within 0.5 %: it depends on the checkout's
+//! path, see `TEXT_SLACK_PER_KIB`); rerun with `IVSLAM_BLESS=1` after an intended change.
 
 use ivslam_tests::*;
 
@@ -33,7 +33,7 @@ fn cortex_m7_matches_x86_and_fits_budget() {
     check_firmware_memory(&stdout);
 
     check_golden("firmware_stdout.txt", &stdout);
-    check_golden("firmware_sections.txt", &section_sizes(&elf));
+    check_sections_golden("firmware_sections.txt", &section_sizes(&elf));
 }
 
 #[test]
