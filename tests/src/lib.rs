@@ -259,9 +259,18 @@ pub fn check_sections_golden(name: &str, actual: &str) {
     };
     let (e, a) = (parse(&expected), parse(actual));
     let names = |v: &[(String, u64)]| v.iter().map(|(k, _)| k.clone()).collect::<Vec<_>>();
-    assert_eq!(names(&e), names(&a), "sections differ from {}", path.display());
+    assert_eq!(
+        names(&e),
+        names(&a),
+        "sections differ from {}",
+        path.display()
+    );
     for ((k, want), (_, got)) in e.iter().zip(&a) {
-        let slack = if k == ".text" { want * TEXT_SLACK_PER_KIB / 1024 } else { 0 };
+        let slack = if k == ".text" {
+            want * TEXT_SLACK_PER_KIB / 1024
+        } else {
+            0
+        };
         assert!(
             want.abs_diff(*got) <= slack,
             "{k} = {got} B, golden {want} B (allowed ±{slack}) in {} (if the change is intended, \
