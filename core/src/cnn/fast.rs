@@ -505,8 +505,15 @@ where
                     let (mant, sh) = (d.mult[co].mantissa as u32, u32::from(d.sh[co]));
                     let q = &layer.out;
                     let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
-                    for (o, &a) in outs.zip(&buf[..os.w]) {
-                        *o = (wide::rq_hi(a, mant, sh) + z).clamp(lo, up) as i8;
+                    let accs = outs.zip(&buf[..os.w]);
+                    if full_range(q) {
+                        for (o, &a) in accs {
+                            *o = clamp8::<true>(wide::rq_hi(a, mant, sh) + z, lo, up);
+                        }
+                    } else {
+                        for (o, &a) in accs {
+                            *o = clamp8::<false>(wide::rq_hi(a, mant, sh) + z, lo, up);
+                        }
                     }
                 } else {
                     let mut outs = outs;
@@ -833,18 +840,46 @@ fn project_pairs(wp: &[u32], xs: &[u32], acc: &mut [i32]) {
 /// parameters.
 #[inline(always)]
 fn requant_pixel(d: &Decoded, q: &ops::OutQuant, acc: &[i32], out: &mut [i8]) {
-    if d.hi {
-        let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
-        let n = acc.len();
-        let params = d.bias[..n].iter().zip(&d.mult[..n]).zip(&d.sh[..n]);
-        for ((o, &a), ((&b, m), &sh)) in out.iter_mut().zip(acc).zip(params) {
-            let v = wide::rq_hi_nb(b.wrapping_add(a), m.mantissa as u32, u32::from(sh));
-            *o = (v + z).clamp(lo, up) as i8;
-        }
-    } else {
+    if !d.hi {
         for (co, &a) in acc.iter().enumerate() {
             emit(d, q, out, co, a);
         }
+    } else if full_range(q) {
+        requant_pixel_hi::<true>(d, q, acc, out);
+    } else {
+        requant_pixel_hi::<false>(d, q, acc, out);
+    }
+}
+
+/// [`requant_pixel`] when every multiplier is below 1/4 ([`Decoded::hi`]); `FULL`: the clamp
+/// is `[−128, 127]` ([`full_range`]).
+#[inline(always)]
+fn requant_pixel_hi<const FULL: bool>(d: &Decoded, q: &ops::OutQuant, acc: &[i32], out: &mut [i8]) {
+    let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
+    let n = acc.len();
+    let params = d.bias[..n].iter().zip(&d.mult[..n]).zip(&d.sh[..n]);
+    for ((o, &a), ((&b, m), &sh)) in out.iter_mut().zip(acc).zip(params) {
+        let v = wide::rq_hi_nb(b.wrapping_add(a), m.mantissa as u32, u32::from(sh));
+        *o = clamp8::<FULL>(v + z, lo, up);
+    }
+}
+
+/// Whether an output's clamp is the whole `i8` range (a linear output, and the ReLU / ReLU6
+/// outputs the exporter calibrates, whose zero point is −128 and whose 6 lies at or past 127).
+#[inline(always)]
+fn full_range(q: &ops::OutQuant) -> bool {
+    q.lo == i8::MIN && q.hi == i8::MAX
+}
+
+/// `v.clamp(lo, up)` as `i8`. With `FULL` the caller checked [`full_range`], so the bounds are
+/// the constants −128 and 127: the same value, in one `ssat` on the Cortex-M7 instead of two
+/// compares and selects.
+#[inline(always)]
+fn clamp8<const FULL: bool>(v: i32, lo: i32, up: i32) -> i8 {
+    if FULL {
+        v.clamp(-128, 127) as i8
+    } else {
+        v.clamp(lo, up) as i8
     }
 }
 
