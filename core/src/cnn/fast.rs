@@ -35,13 +35,14 @@ pub const MAX_FAST_CHANNELS: usize = 128;
 
 /// Bias and multiplier of every output channel, decoded once per op (not once per output).
 struct Decoded {
-    bias: [i32; MAX_FAST_CHANNELS],
-    mult: [Multiplier; MAX_FAST_CHANNELS],
     /// Every channel's multiplier is below 1/4 (`s = 30 − shift ≥ 32`, as in every exported
     /// network): [`Self::out`] then takes the one-word form of the rounding rule.
     hi: bool,
-    /// Per channel, `s − 32` (when [`Self::hi`]).
-    sh: [u8; MAX_FAST_CHANNELS],
+    /// Per channel `[bias, mantissa, e]` side by side (the requantisation passes read them
+    /// through one pointer, adjacent words), `e` = `s − 32` when [`Self::hi`], else the
+    /// multiplier's shift (as `i8` bits). One table instead of three keeps the Cortex-M7
+    /// kernels' frames (which hold it) small enough for immediate stack offsets.
+    rq: [[u32; 3]; MAX_FAST_CHANNELS],
 }
 
 impl Decoded {
@@ -52,22 +53,35 @@ impl Decoded {
             return None;
         }
         let mut d = Self {
-            bias: [0; MAX_FAST_CHANNELS],
-            mult: [Multiplier {
-                mantissa: quant::MIN_MANTISSA,
-                shift: 0,
-            }; MAX_FAST_CHANNELS],
             hi: true,
-            sh: [0; MAX_FAST_CHANNELS],
+            rq: [[0; 3]; MAX_FAST_CHANNELS],
         };
         for c in 0..n {
+            let m = layer.channels.get(c).1;
+            d.hi &= 30 - i32::from(m.shift) >= 32;
+        }
+        for c in 0..n {
             let (b, m) = layer.channels.get(c);
-            (d.bias[c], d.mult[c]) = (b, m);
-            let s = 30 - i32::from(m.shift);
-            d.hi &= s >= 32;
-            d.sh[c] = s.saturating_sub(32) as u8;
+            let e = if d.hi {
+                (30 - i32::from(m.shift) - 32) as u32
+            } else {
+                u32::from(m.shift as u8)
+            };
+            d.rq[c] = [b as u32, m.mantissa as u32, e];
         }
         Some(d)
+    }
+
+    /// Channel `c`'s bias.
+    #[inline(always)]
+    fn bias(&self, c: usize) -> i32 {
+        self.rq[c][0] as i32
+    }
+
+    /// Channel `c`'s mantissa and `s − 32` (when [`Self::hi`]).
+    #[inline(always)]
+    fn hi_params(&self, c: usize) -> (u32, u32) {
+        (self.rq[c][1], self.rq[c][2])
     }
 
     /// [`quant::to_i8`] of channel `c`'s accumulator: with every multiplier below 1/4, the
@@ -75,12 +89,16 @@ impl Decoded {
     /// so adding the zero point cannot saturate).
     #[inline(always)]
     fn out(&self, c: usize, acc: i32, q: &ops::OutQuant) -> i8 {
+        let [_, mant, e] = self.rq[c];
         if self.hi {
-            let (mant, sh) = (self.mult[c].mantissa as u32, u32::from(self.sh[c]));
-            let v = wide::rq_hi(acc, mant, sh) + i32::from(q.zero_point);
+            let v = wide::rq_hi(acc, mant, e) + i32::from(q.zero_point);
             v.clamp(i32::from(q.lo), i32::from(q.hi)) as i8
         } else {
-            quant::to_i8(acc, self.mult[c], q.zero_point, q.lo, q.hi)
+            let m = Multiplier {
+                mantissa: mant as i32,
+                shift: e as u8 as i8,
+            };
+            quant::to_i8(acc, m, q.zero_point, q.lo, q.hi)
         }
     }
 }
@@ -374,7 +392,7 @@ pub fn depthwise3x3_mcu(
     let mut folded = [0i32; MAX_FAST_CHANNELS];
     for (ch, f) in folded[..c].iter_mut().enumerate() {
         let sw = (0..9).fold(0i32, |t, k| t.wrapping_add(w8(layer.weights[k * c + ch])));
-        *f = d.bias[ch].wrapping_sub(zp.wrapping_mul(sw));
+        *f = d.bias(ch).wrapping_sub(zp.wrapping_mul(sw));
     }
     // `check_3x3` admits strides 1 and 2 only; each has its own copy of the column kernel.
     if layer.stride == 1 {
@@ -502,7 +520,7 @@ where
                             *v = a;
                         }
                     });
-                    let (mant, sh) = (d.mult[co].mantissa as u32, u32::from(d.sh[co]));
+                    let (mant, sh) = d.hi_params(co);
                     let q = &layer.out;
                     let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
                     let accs = outs.zip(&buf[..os.w]);
@@ -599,7 +617,7 @@ fn stem_columns<T: Activation>(
         weight,
         folded: |co| {
             let sw = (0..9).fold(0i32, |a, t| a.wrapping_add(weight(co, t)));
-            d.bias[co].wrapping_sub(zp.wrapping_mul(sw))
+            d.bias(co).wrapping_sub(zp.wrapping_mul(sw))
         },
     };
     if layer.stride == 1 {
@@ -786,7 +804,7 @@ fn pair_mac(a: i32, x: u32, w: u32) -> i32 {
 /// Output channel `co` of a pixel from its dot product `a`.
 #[inline(always)]
 fn emit(d: &Decoded, q: &ops::OutQuant, out: &mut [i8], co: usize, a: i32) {
-    out[co] = d.out(co, d.bias[co].wrapping_add(a), q);
+    out[co] = d.out(co, d.bias(co).wrapping_add(a), q);
 }
 
 /// [`project_pairs`] for `KP` pairs per row.
@@ -856,10 +874,8 @@ fn requant_pixel(d: &Decoded, q: &ops::OutQuant, acc: &[i32], out: &mut [i8]) {
 #[inline(always)]
 fn requant_pixel_hi<const FULL: bool>(d: &Decoded, q: &ops::OutQuant, acc: &[i32], out: &mut [i8]) {
     let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
-    let n = acc.len();
-    let params = d.bias[..n].iter().zip(&d.mult[..n]).zip(&d.sh[..n]);
-    for ((o, &a), ((&b, m), &sh)) in out.iter_mut().zip(acc).zip(params) {
-        let v = wide::rq_hi_nb(b.wrapping_add(a), m.mantissa as u32, u32::from(sh));
+    for ((o, &a), &[b, mant, sh]) in out.iter_mut().zip(acc).zip(&d.rq) {
+        let v = wide::rq_hi_nb((b as i32).wrapping_add(a), mant, sh);
         *o = clamp8::<FULL>(v + z, lo, up);
     }
 }
