@@ -814,8 +814,33 @@ fn project_pairs_k<const KP: usize>(wp: &[u32], xs: &[u32], acc: &mut [i32]) {
         return project_pairs(wp, xs, acc);
     };
     let (rows, _) = wp.as_chunks::<KP>();
-    let mut pairs = rows.chunks_exact(2);
-    let mut dst = acc.chunks_exact_mut(2);
+    // Four rows per pass over the pixel's pairs: each pair is loaded once for four
+    // multiply-accumulate pairs (two rows per pass spilled the pixel's halves to the stack).
+    // The two loop forms below are the same sums; each is the one LLVM compiles to fewer
+    // Cortex-M7 instructions at its width (measured with `count_costmap`).
+    let mut quads = rows.chunks_exact(4);
+    let mut dq = acc.chunks_exact_mut(4);
+    for (r, d) in quads.by_ref().zip(dq.by_ref()) {
+        let mut a = [0i32; 4];
+        if KP > 8 {
+            for (k, &x) in xs.iter().enumerate() {
+                for (a, r) in a.iter_mut().zip(r) {
+                    *a = pair_mac(*a, x, r[k]);
+                }
+            }
+        } else {
+            #[allow(clippy::needless_range_loop)] // see above
+            for k in 0..KP {
+                let x = xs[k];
+                for j in 0..4 {
+                    a[j] = pair_mac(a[j], x, r[j][k]);
+                }
+            }
+        }
+        d.copy_from_slice(&a);
+    }
+    let mut pairs = quads.remainder().chunks_exact(2);
+    let mut dst = dq.into_remainder().chunks_exact_mut(2);
     for (r, d) in pairs.by_ref().zip(dst.by_ref()) {
         let (mut a0, mut a1) = (0i32, 0i32);
         for k in 0..KP {

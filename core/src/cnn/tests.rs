@@ -445,6 +445,43 @@ fn avx2_depthwise_wide_rows() {
     }
 }
 
+/// The Cortex-M7 pointwise kernel against the reference at every pair count it has a constant
+/// instance for (4, 16 and 48 input channels, and the odd counts that pad to them), with every
+/// remainder of its four- and two-row blocks, both clamp forms, and widths on the run-time
+/// loop. Exhaustive where the proptest samples.
+#[test]
+fn mcu_pointwise_every_constant_width() {
+    let mut rng = Rng::new(12);
+    let zp = -17i8;
+    for cin in [3usize, 4, 15, 16, 47, 48, 5, 20] {
+        for cout in [1usize, 2, 3, 4, 5, 6, 7, 16, 21] {
+            for relu in [false, true] {
+                let n = 3;
+                let shape = Shape::new(1, n, cin);
+                let src: Vec<i8> = rand_bytes(&mut rng, n * cin)
+                    .into_iter()
+                    .map(|b| b as i8)
+                    .collect();
+                let mut spec = conv_spec(&mut rng, tag::POINTWISE, 1, cin, cout, 1, zp);
+                spec.out = rand_out(&mut rng, relu);
+                let m = 1.0 / ((cin as f64).sqrt() * 200.0);
+                spec.channels = channel_table(&mut rng, cout, m * 0.5, m * 2.0, 2000);
+                let layer = Layer {
+                    weights: &spec.weights,
+                    channels: Channels::new(&spec.channels, cout).unwrap(),
+                    in_zp: i32::from(zp),
+                    out: spec.out,
+                    stride: 1,
+                };
+                let (mut a, mut b) = (vec![0i8; n * cout], vec![0i8; n * cout]);
+                ops::pointwise(&src, shape, &mut a, cout, &layer).unwrap();
+                fast::pointwise_mcu(&src, shape, &mut b, cout, &layer).unwrap();
+                assert_eq!(a, b, "pointwise {cin}->{cout}, relu {relu}");
+            }
+        }
+    }
+}
+
 /// The AVX2 pointwise kernel at every input width it has a constant-pair-count tile for (and
 /// beside them), every output block split and pixel tails, alone and fused with the residual
 /// add; the 3×3 head at every segment chunk
