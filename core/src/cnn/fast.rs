@@ -38,38 +38,45 @@ struct Decoded {
     /// Every channel's multiplier is below 1/4 (`s = 30 − shift ≥ 32`, as in every exported
     /// network): [`Self::out`] then takes the one-word form of the rounding rule.
     hi: bool,
-    /// Per channel `[bias, mantissa, e]` side by side (the requantisation passes read them
-    /// through one pointer, adjacent words), `e` = `s − 32` when [`Self::hi`], else the
-    /// multiplier's shift (as `i8` bits). One table instead of three keeps the Cortex-M7
-    /// kernels' frames (which hold it) small enough for immediate stack offsets.
-    rq: [[u32; 3]; MAX_FAST_CHANNELS],
+    /// Per channel `[bias, mantissa, e, r]` side by side (the requantisation passes read them
+    /// through one pointer, adjacent words): when [`Self::hi`], `e = s − 31` and `r = 2^(s−32)`
+    /// ([`wide::rq_hi_s`]'s shift and rounding term), else `e` is the multiplier's shift (as
+    /// `i8` bits). One table instead of three keeps the Cortex-M7 kernels' frames (which hold
+    /// it) small enough for immediate stack offsets.
+    rq: [[u32; 4]; MAX_FAST_CHANNELS],
 }
 
 impl Decoded {
     /// `None` when the layer has more than [`MAX_FAST_CHANNELS`] output channels.
+    #[inline(always)]
     fn new(layer: &Layer<'_>) -> Option<Self> {
-        let n = layer.channels.len();
-        if n > MAX_FAST_CHANNELS {
-            return None;
-        }
         let mut d = Self {
             hi: true,
-            rq: [[0; 3]; MAX_FAST_CHANNELS],
+            rq: [[0; 4]; MAX_FAST_CHANNELS],
         };
-        for c in 0..n {
-            let m = layer.channels.get(c).1;
-            d.hi &= 30 - i32::from(m.shift) >= 32;
+        d.fill(layer).then_some(d)
+    }
+
+    /// Decodes `layer`'s channels into `self` (in the caller's frame: returning the table from
+    /// a call copied it through a second one); `false` when there are more than
+    /// [`MAX_FAST_CHANNELS`].
+    #[inline(never)]
+    fn fill(&mut self, layer: &Layer<'_>) -> bool {
+        let n = layer.channels.len();
+        if n > MAX_FAST_CHANNELS {
+            return false;
         }
+        self.hi = (0..n).all(|c| 30 - i32::from(layer.channels.get(c).1.shift) >= 32);
         for c in 0..n {
             let (b, m) = layer.channels.get(c);
-            let e = if d.hi {
-                (30 - i32::from(m.shift) - 32) as u32
+            self.rq[c] = if self.hi {
+                let sh = (30 - i32::from(m.shift) - 32) as u32;
+                [b as u32, m.mantissa as u32, sh + 1, 1 << sh]
             } else {
-                u32::from(m.shift as u8)
+                [b as u32, m.mantissa as u32, u32::from(m.shift as u8), 0]
             };
-            d.rq[c] = [b as u32, m.mantissa as u32, e];
         }
-        Some(d)
+        true
     }
 
     /// Channel `c`'s bias.
@@ -78,20 +85,22 @@ impl Decoded {
         self.rq[c][0] as i32
     }
 
-    /// Channel `c`'s mantissa and `s − 32` (when [`Self::hi`]).
+    /// Channel `c`'s mantissa, rounding term and shift for [`wide::rq_hi_s`] (when
+    /// [`Self::hi`]).
     #[inline(always)]
-    fn hi_params(&self, c: usize) -> (u32, u32) {
-        (self.rq[c][1], self.rq[c][2])
+    fn hi_params(&self, c: usize) -> (i32, i32, u32) {
+        let [_, mant, sh1, rnd] = self.rq[c];
+        (mant as i32, rnd as i32, sh1)
     }
 
     /// [`quant::to_i8`] of channel `c`'s accumulator: with every multiplier below 1/4, the
-    /// rounding rule on the product's high word ([`wide::rq_hi`]: same value, and `|q| < 2³⁰`
+    /// rounding rule on the product's high word ([`wide::rq_hi_s`]: same value, and `|q| < 2³⁰`
     /// so adding the zero point cannot saturate).
     #[inline(always)]
     fn out(&self, c: usize, acc: i32, q: &ops::OutQuant) -> i8 {
-        let [_, mant, e] = self.rq[c];
+        let [_, mant, e, rnd] = self.rq[c];
         if self.hi {
-            let v = wide::rq_hi(acc, mant, e) + i32::from(q.zero_point);
+            let v = wide::rq_hi_s(acc, mant as i32, rnd as i32, e) + i32::from(q.zero_point);
             v.clamp(i32::from(q.lo), i32::from(q.hi)) as i8
         } else {
             let m = Multiplier {
@@ -520,17 +529,17 @@ where
                             *v = a;
                         }
                     });
-                    let (mant, sh) = d.hi_params(co);
+                    let (mant, rnd, sh1) = d.hi_params(co);
                     let q = &layer.out;
                     let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
                     let accs = outs.zip(&buf[..os.w]);
                     if full_range(q) {
                         for (o, &a) in accs {
-                            *o = clamp8::<true>(wide::rq_hi(a, mant, sh) + z, lo, up);
+                            *o = clamp8::<true>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
                         }
                     } else {
                         for (o, &a) in accs {
-                            *o = clamp8::<false>(wide::rq_hi(a, mant, sh) + z, lo, up);
+                            *o = clamp8::<false>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
                         }
                     }
                 } else {
@@ -899,8 +908,8 @@ fn requant_pixel(d: &Decoded, q: &ops::OutQuant, acc: &[i32], out: &mut [i8]) {
 #[inline(always)]
 fn requant_pixel_hi<const FULL: bool>(d: &Decoded, q: &ops::OutQuant, acc: &[i32], out: &mut [i8]) {
     let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
-    for ((o, &a), &[b, mant, sh]) in out.iter_mut().zip(acc).zip(&d.rq) {
-        let v = wide::rq_hi_nb((b as i32).wrapping_add(a), mant, sh);
+    for ((o, &a), &[b, mant, sh1, rnd]) in out.iter_mut().zip(acc).zip(&d.rq) {
+        let v = wide::rq_hi_s((b as i32).wrapping_add(a), mant as i32, rnd as i32, sh1);
         *o = clamp8::<FULL>(v + z, lo, up);
     }
 }

@@ -63,16 +63,19 @@ pub(crate) fn rq_hi(x: i32, mant: u32, sh: u32) -> i32 {
     }
 }
 
-/// [`rq_hi`] with the sign restored without a branch (`s` = 0 or −1, `(q ^ s) − s` = `±q`):
-/// fewer Cortex-M7 instructions in the pointwise requantisation pass, more in the column
-/// kernel's, so each uses its own.
+/// [`rq_hi`] on the signed product, with `rnd = 2^sh` and `sh1 = sh + 1`: the high word of
+/// `x·m − [x < 0]` is, for either sign, the one the rule rounds (for a negative `x` the −1
+/// turns the floor of the product into the half-away-from-zero rounding of its magnitude:
+/// `⌊(p − 1 + 2^(k−1)) / 2^k⌋ = −⌊(|p| + 2^(k−1)) / 2^k⌋`), then one add and one arithmetic
+/// shift. No absolute value and no sign to restore: fewer Cortex-M7 instructions (`smull`,
+/// a subtract with borrow) than [`rq_hi`] with its sign restored branch-free.
 #[inline(always)]
-pub(crate) fn rq_hi_nb(x: i32, mant: u32, sh: u32) -> i32 {
-    let p = u64::from(x.unsigned_abs()) * u64::from(mant);
-    let k = ((p >> 32) as u32) >> (sh & 31);
-    let q = ((k + 1) >> 1) as i32;
-    let s = x >> 31;
-    (q ^ s) - s
+pub(crate) fn rq_hi_s(x: i32, mant: i32, rnd: i32, sh1: u32) -> i32 {
+    // Both factors signed (the mantissa is below 2³¹): one `smull`.
+    let p = i64::from(x) * i64::from(mant) - i64::from((x as u32) >> 31);
+    // |p| < 2⁶², so the high word is below 2³⁰ in magnitude and adding `rnd ≤ 2²⁹` cannot
+    // overflow.
+    (((p >> 32) as i32) + rnd) >> (sh1 & 31)
 }
 
 /// [`super::quant::requantize`] for any valid multiplier, branchless: `s = 30 − shift ∈ [0, 61]`.
@@ -602,7 +605,7 @@ mod tests {
             prop_assert_eq!(rq_any(x, mantissa as u32, s), quant::requantize(x, m));
             if s >= 32 {
                 prop_assert_eq!(rq_hi(x, mantissa as u32, s - 32), quant::requantize(x, m));
-                prop_assert_eq!(rq_hi_nb(x, mantissa as u32, s - 32), quant::requantize(x, m));
+                prop_assert_eq!(rq_hi_s(x, mantissa, 1 << (s - 32), s - 31), quant::requantize(x, m));
             }
         }
     }
@@ -629,11 +632,33 @@ mod tests {
                     if s >= 32 {
                         assert_eq!(rq_hi(x, mantissa as u32, s - 32), quant::requantize(x, m));
                         assert_eq!(
-                            rq_hi_nb(x, mantissa as u32, s - 32),
+                            rq_hi_s(x, mantissa, 1 << (s - 32), s - 31),
                             quant::requantize(x, m)
                         );
                     }
                 }
+            }
+        }
+        // Exact ties: with the mantissa 2³⁰, `x = ±3·2^j` puts `x·m` on an odd multiple of
+        // `2^(s−1)` for `s = j + 31`, where half away from zero and half up differ.
+        for j in 1..=30u32 {
+            let s = j + 31;
+            let Some(m) = Multiplier::new(quant::MIN_MANTISSA, (30 - s as i32) as i8) else {
+                continue;
+            };
+            for x in [
+                3i32 << j.min(29),
+                -(3i32 << j.min(29)),
+                1 << j.min(30),
+                -(1 << j.min(30)),
+            ] {
+                let want = quant::requantize(x, m);
+                assert_eq!(rq_hi(x, m.mantissa as u32, s - 32), want, "x {x}, s {s}");
+                assert_eq!(
+                    rq_hi_s(x, m.mantissa, 1 << (s - 32), s - 31),
+                    want,
+                    "x {x}, s {s}"
+                );
             }
         }
     }
