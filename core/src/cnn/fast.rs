@@ -11,8 +11,10 @@
 //! four at a time (one pass over the centred input per block of four weight rows). The
 //! Cortex-M7's pointwise and 3×3 convolution kernels pack weights and the centred pixel (or
 //! patch) into `i16` pairs first, so each 32-bit load feeds two multiply-accumulates
-//! (`smlabb` / `smlatt`); its stride-1 depthwise kernel runs one channel at a time along a row
-//! on column sums, loading each input value once per output row. The residual add is the
+//! (`smlabb` / `smlatt`); its depthwise kernel (and the one-channel stem) runs one channel at a
+//! time along an output row, one pass per kernel row with its three weights in registers and
+//! each input value loaded once per pass, into accumulators that one pass then requantises.
+//! The residual add is the
 //! tabulated [`super::wide::add`] on every target. The Cortex-M7 kernels are not inlined into
 //! the network loop, so their stack buffers never share one frame.
 //! Layers wider than [`MAX_FAST_CHANNELS`] (input or output) fall back to the reference kernels.
@@ -188,7 +190,7 @@ fn dot(w: &[u8], x: &[i16]) -> i32 {
 }
 
 /// [`ops::conv3x3`] on the `u8` image or an int8 tensor, the register-lean kernel (the
-/// Cortex-M7's; AArch64's for the int8 head): a one-channel input on column sums, as the
+/// Cortex-M7's; AArch64's for the int8 head): a one-channel input by row passes, as the
 /// depthwise kernel; others on packed `i16` pairs up to 256 weight pairs, beyond that on a
 /// centred `i16` patch per pixel.
 pub fn conv3x3_mcu<T: Activation>(
@@ -206,7 +208,7 @@ pub fn conv3x3_mcu<T: Activation>(
     let wlen = cout.checked_mul(9 * cin).ok_or(KernelError)?;
     let os = ops::check_3x3(src, row_stride, s, out, cout, wlen, layer)?;
     if cin == 1 {
-        stem_columns(src, row_stride, s, os, out, cout, layer, &d);
+        stem_rows(src, row_stride, s, os, out, cout, layer, &d);
     } else {
         conv3x3_patches(src, row_stride, s, os, out, cout, layer, &d);
     }
@@ -380,8 +382,8 @@ pub fn depthwise3x3(
     }
 }
 
-/// [`ops::depthwise3x3`], register-lean (Cortex-M7): channel by channel along each output row
-/// on column sums.
+/// [`ops::depthwise3x3`], register-lean (Cortex-M7): channel by channel along each output row,
+/// one pass per kernel row over its input row, then one requantisation pass.
 #[inline(never)] // its buffers are not added to the caller's frame
 pub fn depthwise3x3_mcu(
     src: &[i8],
@@ -403,26 +405,23 @@ pub fn depthwise3x3_mcu(
         let sw = (0..9).fold(0i32, |t, k| t.wrapping_add(w8(layer.weights[k * c + ch])));
         *f = d.bias(ch).wrapping_sub(zp.wrapping_mul(sw));
     }
-    // `check_3x3` admits strides 1 and 2 only; each has its own copy of the column kernel.
+    // `check_3x3` admits strides 1 and 2 only; each has its own copy of the row kernel.
     if layer.stride == 1 {
-        depthwise_columns::<1>(src, s, os, out, layer, &d, &folded[..c]);
+        depthwise_rows::<1>(src, s, os, out, layer, &d, &folded[..c]);
     } else {
-        depthwise_columns::<2>(src, s, os, out, layer, &d, &folded[..c]);
+        depthwise_rows::<2>(src, s, os, out, layer, &d, &folded[..c]);
     }
     Ok(os)
 }
 
-/// [`ops::pointwise`], fast: [`wide::pointwise`] where [`wide::ENABLED`], else
-/// The depthwise of [`depthwise3x3_mcu`], one channel at a time along each output row, on
-/// column sums: input column `j` of the three rows gives one partial sum per kernel column,
-/// `a_kx(j) = Σ_ky w(ky, kx)·x(ky, j)`, and output `ox` is `a_0(j − 1) + a_1(j) + a_2(j + 1)`
-/// with `j = st·ox`, so each input value is loaded once per output row and the nine weights of
-/// the channel stay in registers (stride 2: an even column gives `a_1` of one output, an odd
-/// one `a_2` of that output and `a_0` of the next). With the zero point folded into the bias
-/// (`folded`), a padding tap contributes `w·z`: padding columns add the per-`kx` sums
-/// `z·Σ_ky w`, padding rows (above the first, below the last) `z·Σ_kx w` to the bias, and their
-/// weights are zero (the row read in their place is the centre row).
-fn depthwise_columns<const ST: usize>(
+/// The depthwise of [`depthwise3x3_mcu`], one channel at a time along each output row: the
+/// row's accumulators start at the channel's bias with the zero point folded in (`folded`),
+/// then each kernel row inside the tensor adds its three taps in one pass over its input row
+/// ([`row_pass`]: the three weights and a sliding window of two values in registers, each
+/// input value loaded once), then one pass requantises. A padding tap contributes `w·z`: the
+/// padding columns are read as `z`, the padding rows (above the first, below the last) add
+/// `z·Σ_kx w` to the bias.
+fn depthwise_rows<const ST: usize>(
     src: &[i8],
     s: Shape,
     os: Shape,
@@ -433,7 +432,7 @@ fn depthwise_columns<const ST: usize>(
 ) {
     let c = s.c;
     let wt = &layer.weights[..9 * c];
-    let cols = Columns {
+    let cols = ChannelRows {
         px: c,
         n: c,
         chan: |ch| ch,
@@ -447,7 +446,7 @@ fn depthwise_columns<const ST: usize>(
 /// convolution of a one-channel input (the stem). `px` input and `n` output values per pixel;
 /// output channel `co` reads input channel `chan(co)` with tap `t = 3·ky + kx` weighted
 /// `weight(co, t)`, from the bias `folded(co)` with the zero point folded in.
-struct Columns<C, W, F> {
+struct ChannelRows<C, W, F> {
     px: usize,
     n: usize,
     chan: C,
@@ -455,13 +454,13 @@ struct Columns<C, W, F> {
     folded: F,
 }
 
-impl<C, W, F> Columns<C, W, F>
+impl<C, W, F> ChannelRows<C, W, F>
 where
     C: Fn(usize) -> usize,
     W: Fn(usize, usize) -> i32,
     F: Fn(usize) -> i32,
 {
-    /// Every output row, one channel at a time (see [`depthwise_columns`]).
+    /// Every output row, one channel at a time (see [`depthwise_rows`]).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn run<T: Activation, const ST: usize>(
@@ -478,7 +477,7 @@ where
         let row = s.w * px;
         let orow_len = os.w * n;
         let zp = layer.in_zp;
-        let mut buf = [0i32; COLUMN_ROW];
+        let mut buf = [0i32; ROW_SEGMENT];
         for oy in 0..os.h {
             // Input rows st·oy − 1 ‥ st·oy + 1; the centre one always exists.
             let cy = st * oy;
@@ -490,123 +489,114 @@ where
             let orow = &mut out[oy * orow_len..(oy + 1) * orow_len];
             for co in 0..n {
                 let ci = (self.chan)(co);
-                let mut k = [0i32; 9];
+                // The weights of the rows inside the tensor; a padding row reads as zp, so its
+                // taps go to the bias.
                 let mut f = (self.folded)(co);
-                let mut pad = [0i32; 3];
-                for (ky, &ok) in valid.iter().enumerate() {
-                    for kx in 0..3 {
+                let mut wk = [[0i32; 3]; 3];
+                for ((ky, &ok), wr) in valid.iter().enumerate().zip(&mut wk) {
+                    for (kx, wv) in wr.iter_mut().enumerate() {
                         let v = (self.weight)(co, 3 * ky + kx);
                         if ok {
-                            k[3 * ky + kx] = v;
-                            pad[kx] = pad[kx].wrapping_add(zp.wrapping_mul(v));
+                            *wv = v;
                         } else {
                             f = f.wrapping_add(zp.wrapping_mul(v));
                         }
                     }
                 }
-                // The nine weights as five packed pairs (fewer registers than nine words; each
-                // product is one `smla<x>b` on the Cortex-M7). |w·x| ≤ 128·255, so no column's
-                // three products overflow.
-                let kp = [
-                    pack_i16(k[0], k[1]),
-                    pack_i16(k[2], k[3]),
-                    pack_i16(k[4], k[5]),
-                    pack_i16(k[6], k[7]),
-                    pack_i16(k[8], 0),
-                ];
-                let cols = rows[0]
-                    .chunks_exact(px)
-                    .zip(rows[1].chunks_exact(px))
-                    .zip(rows[2].chunks_exact(px))
-                    .map(|((a, b), e)| (a[ci].v(), b[ci].v(), e[ci].v()));
-                let outs = orow.chunks_exact_mut(n).map(|o| &mut o[co]);
-                if os.w <= COLUMN_ROW && d.hi {
-                    // Accumulators first, then one requantisation pass with the channel's
-                    // parameters in registers (one pass doing both spilled them).
-                    let mut acc = buf.iter_mut();
-                    column_row::<ST>(cols, &kp, f, pad, |a| {
-                        if let Some(v) = acc.next() {
-                            *v = a;
+                // Up to ROW_SEGMENT outputs at a time: accumulators first, one pass per kernel
+                // row with its three weights in registers, then one requantisation pass with
+                // the channel's parameters in registers (one pass doing all of it spilled).
+                for j0 in (0..os.w).step_by(ROW_SEGMENT) {
+                    let j1 = (j0 + ROW_SEGMENT).min(os.w);
+                    let acc = &mut buf[..j1 - j0];
+                    acc.fill(f);
+                    for (ky, &ok) in valid.iter().enumerate() {
+                        if ok {
+                            row_pass::<T, ST>(rows[ky], px, ci, j0, wk[ky], zp, acc);
                         }
-                    });
-                    let (mant, rnd, sh1) = d.hi_params(co);
+                    }
+                    let outs = orow[j0 * n..j1 * n].chunks_exact_mut(n).map(|o| &mut o[co]);
+                    let accs = outs.zip(acc.iter());
                     let q = &layer.out;
-                    let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
-                    let accs = outs.zip(&buf[..os.w]);
-                    if full_range(q) {
-                        for (o, &a) in accs {
-                            *o = clamp8::<true>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
+                    if d.hi {
+                        let (mant, rnd, sh1) = d.hi_params(co);
+                        let (z, lo, up) =
+                            (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
+                        if full_range(q) {
+                            for (o, &a) in accs {
+                                *o = clamp8::<true>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
+                            }
+                        } else {
+                            for (o, &a) in accs {
+                                *o = clamp8::<false>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
+                            }
                         }
                     } else {
                         for (o, &a) in accs {
-                            *o = clamp8::<false>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
+                            *o = d.out(co, a, q);
                         }
                     }
-                } else {
-                    let mut outs = outs;
-                    column_row::<ST>(cols, &kp, f, pad, |a| {
-                        if let Some(o) = outs.next() {
-                            *o = d.out(co, a, &layer.out);
-                        }
-                    });
                 }
             }
         }
     }
 }
 
-/// Output rows up to this many pixels are accumulated into a stack buffer (1 KiB) before
-/// they are requantised; wider ones are requantised as they are summed.
-const COLUMN_ROW: usize = 256;
+/// Accumulators per output pixel before requantisation (1 KiB of stack); longer output rows
+/// go in segments of this many.
+const ROW_SEGMENT: usize = 256;
 
-/// One output row of one channel on column sums: `cols` yields each input column's three
-/// values (top, centre, bottom row), `kp` the channel's weights as packed pairs (padding rows
-/// zeroed), `f` its bias with the zero point folded in, `pad` a padding column's term per `kx`;
-/// `sink` receives the accumulators left to right (one per output pixel).
+/// Adds one kernel row's three taps to the accumulators of outputs `j0 ‥ j0 + acc.len()` of
+/// an output row: `acc[j − j0] += w0·x(st·j − 1) + w1·x(st·j) + w2·x(st·j + 1)` with `x(i)`
+/// channel `ci` of pixel `i` of `row` (`px` values a pixel) and `x(−1)`, `x(w)` the zero point
+/// (padding columns). Each input value is loaded once; the three weights and the two previous
+/// values stay in registers.
+// Inlined: as a call, 0.7 M more Cortex-M7 instructions per Qvga inference for 7 KB less
+// `.text`.
 #[inline(always)]
-fn column_row<const ST: usize>(
-    mut cols: impl Iterator<Item = (i32, i32, i32)>,
-    kp: &[u32; 5],
-    f: i32,
-    pad: [i32; 3],
-    mut sink: impl FnMut(i32),
+fn row_pass<T: Activation, const ST: usize>(
+    row: &[T],
+    px: usize,
+    ci: usize,
+    j0: usize,
+    w: [i32; 3],
+    zp: i32,
+    acc: &mut [i32],
 ) {
-    let (lo, hi) = (|i: usize| lo16(kp[i]), |i: usize| hi16(kp[i]));
-    if ST == 2 {
-        // `cur`: the output at the even column's left, without its kx 1, 2 terms.
-        let mut cur = f.wrapping_add(pad[0]);
-        while let Some((x0, x1, x2)) = cols.next() {
-            cur = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
-            if let Some((x0, x1, x2)) = cols.next() {
-                sink(cur.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
-                cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
-            } else {
-                sink(cur.wrapping_add(pad[2]));
-            }
-        }
-        return;
-    }
-    let Some((x0, x1, x2)) = cols.next() else {
+    let [w0, w1, w2] = w;
+    let x = |i: usize| row.get(i * px + ci).map_or(zp, |v| v.v());
+    let Some((last, body)) = acc.split_last_mut() else {
         return;
     };
-    // `prev`: output j − 1 without its kx 2 term; `cur`: output j, its kx 0 term.
-    let mut prev = f
-        .wrapping_add(pad[0])
-        .wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
-    let mut cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
-    for (x0, x1, x2) in cols {
-        sink(prev.wrapping_add(lo(1) * x0 + hi(2) * x1 + lo(4) * x2));
-        prev = cur.wrapping_add(hi(0) * x0 + lo(2) * x1 + hi(3) * x2);
-        cur = f.wrapping_add(lo(0) * x0 + hi(1) * x1 + lo(3) * x2);
+    if ci >= px {
+        return;
     }
-    sink(prev.wrapping_add(pad[2]));
+    let i0 = ST * j0;
+    let (mut a, mut b) = (if i0 == 0 { zp } else { x(i0 - 1) }, x(i0));
+    let rest = row.get((i0 + 1) * px..).unwrap_or(&[]);
+    if ST == 1 {
+        for (o, p) in body.iter_mut().zip(rest.chunks_exact(px)) {
+            let c = p[ci].v();
+            *o = o.wrapping_add(w0 * a + w1 * b + w2 * c);
+            (a, b) = (b, c);
+        }
+    } else {
+        for (o, p) in body.iter_mut().zip(rest.chunks_exact(2 * px)) {
+            let c = p[ci].v();
+            *o = o.wrapping_add(w0 * a + w1 * b + w2 * c);
+            (a, b) = (c, p[px + ci].v());
+        }
+    }
+    // The last output's right tap: the next pixel, or the padding past the row's end.
+    let c = x(ST * (j0 + body.len()) + 1);
+    *last = last.wrapping_add(w0 * a + w1 * b + w2 * c);
 }
 
-/// [`conv3x3_mcu`] of a one-channel input (the stem on the image) on column sums, as
-/// [`depthwise_columns`] with every output channel reading channel 0.
+/// [`conv3x3_mcu`] of a one-channel input (the stem on the image) by row passes, as
+/// [`depthwise_rows`] with every output channel reading channel 0.
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
-fn stem_columns<T: Activation>(
+fn stem_rows<T: Activation>(
     src: &[T],
     row_stride: usize,
     s: Shape,
@@ -619,7 +609,7 @@ fn stem_columns<T: Activation>(
     let wt = &layer.weights[..9 * cout];
     let weight = |co: usize, t: usize| w8(wt[co * 9 + t]);
     let zp = layer.in_zp;
-    let cols = Columns {
+    let cols = ChannelRows {
         px: 1,
         n: cout,
         chan: |_| 0,

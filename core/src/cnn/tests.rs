@@ -400,6 +400,74 @@ fn image_stem_fast_equals_reference() {
     }
 }
 
+/// The Cortex-M7 depthwise and one-channel stem kernels against the reference on output rows
+/// around and past their 256-output accumulator segment (one, two and three segments, odd and
+/// even input widths), both strides, a multiplier of 1/4 or more (the general rounding path),
+/// and both clamp forms. Exhaustive where the proptest's rows (under 9 px) never reach.
+#[test]
+fn mcu_row_passes_long_rows() {
+    let mut rng = Rng::new(31);
+    for (w, stride) in [
+        (511usize, 2u8),
+        (512, 2),
+        (513, 2),
+        (256, 1),
+        (257, 1),
+        (600, 1),
+    ] {
+        for (relu, scale) in [(false, 1.0), (true, 1.0), (false, 3000.0)] {
+            let (h, c) = (3usize, 3usize);
+            let zp = (rng.below(256) as i32 - 128) as i8;
+            let shape = Shape::new(h, w, c);
+            let src: Vec<i8> = rand_bytes(&mut rng, h * w * c)
+                .into_iter()
+                .map(|b| b as i8)
+                .collect();
+            let mut spec = conv_spec(&mut rng, tag::DEPTHWISE3X3, 1, c, c, stride, zp);
+            spec.out = rand_out(&mut rng, relu);
+            let m = scale / (3.0 * 200.0);
+            spec.channels = channel_table(&mut rng, c, m * 0.5, m * 2.0, 2000);
+            let layer = Layer {
+                weights: &spec.weights,
+                channels: Channels::new(&spec.channels, c).unwrap(),
+                in_zp: i32::from(zp),
+                out: spec.out,
+                stride: usize::from(stride),
+            };
+            let n = shape.strided(usize::from(stride), c).len().unwrap();
+            let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+            ops::depthwise3x3(&src, shape, &mut a, &layer).unwrap();
+            fast::depthwise3x3_mcu(&src, shape, &mut b, &layer).unwrap();
+            assert_eq!(
+                a, b,
+                "depthwise {w} px, stride {stride}, relu {relu}, scale {scale}"
+            );
+            // The stem: one channel of the u8 image, four outputs, a padded row stride.
+            let cout = 4;
+            let img = rand_bytes(&mut rng, h * (w + 3));
+            let mut spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, cout, stride, 0);
+            spec.out = rand_out(&mut rng, relu);
+            spec.channels = channel_table(&mut rng, cout, m * 0.5, m * 2.0, 2000);
+            let layer = Layer {
+                weights: &spec.weights,
+                channels: Channels::new(&spec.channels, cout).unwrap(),
+                in_zp: 0,
+                out: spec.out,
+                stride: usize::from(stride),
+            };
+            let shape = Shape::new(h, w, 1);
+            let n = shape.strided(usize::from(stride), cout).len().unwrap();
+            let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+            ops::conv3x3(&img, w + 3, shape, &mut a, cout, &layer).unwrap();
+            fast::conv3x3_mcu(&img, w + 3, shape, &mut b, cout, &layer).unwrap();
+            assert_eq!(
+                a, b,
+                "stem {w} px, stride {stride}, relu {relu}, scale {scale}"
+            );
+        }
+    }
+}
+
 /// The AVX2 depthwise on rows that need its larger staging buffers (4 096 and 8 192 bytes),
 /// both strides, and a row too wide for them (declined, so the caller falls back).
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
