@@ -181,6 +181,40 @@ pub(crate) fn conv_spec(
     }
 }
 
+/// A random pointwise layer `cin → cout` over `n` pixels with a network's multipliers: its
+/// input and its spec (`out`, when given, replaces the spec's output quantisation).
+fn pointwise_case(
+    rng: &mut Rng,
+    n: usize,
+    cin: usize,
+    cout: usize,
+    zp: i8,
+    out: Option<OutQuant>,
+) -> (Vec<i8>, ConvSpec) {
+    let src = rand_bytes(rng, n * cin)
+        .into_iter()
+        .map(|b| b as i8)
+        .collect();
+    let mut spec = conv_spec(rng, tag::POINTWISE, 1, cin, cout, 1, zp);
+    if let Some(out) = out {
+        spec.out = out;
+    }
+    let m = 1.0 / ((cin as f64).sqrt() * 200.0);
+    spec.channels = channel_table(rng, cout, m * 0.5, m * 2.0, 2000);
+    (src, spec)
+}
+
+/// The kernels' view of `spec`.
+fn layer_of(spec: &ConvSpec) -> Layer<'_> {
+    Layer {
+        weights: &spec.weights,
+        channels: Channels::new(&spec.channels, usize::from(spec.cout)).unwrap(),
+        in_zp: i32::from(spec.in_zp),
+        out: spec.out,
+        stride: usize::from(spec.stride),
+    }
+}
+
 fn sigmoid_table() -> Vec<u8> {
     (0..256)
         .map(|i| {
@@ -427,13 +461,7 @@ fn mcu_row_passes_long_rows() {
             spec.out = rand_out(&mut rng, relu);
             let m = scale / (3.0 * 200.0);
             spec.channels = channel_table(&mut rng, c, m * 0.5, m * 2.0, 2000);
-            let layer = Layer {
-                weights: &spec.weights,
-                channels: Channels::new(&spec.channels, c).unwrap(),
-                in_zp: i32::from(zp),
-                out: spec.out,
-                stride: usize::from(stride),
-            };
+            let layer = layer_of(&spec);
             let n = shape.strided(usize::from(stride), c).len().unwrap();
             let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
             ops::depthwise3x3(&src, shape, &mut a, &layer).unwrap();
@@ -448,13 +476,7 @@ fn mcu_row_passes_long_rows() {
             let mut spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, cout, stride, 0);
             spec.out = rand_out(&mut rng, relu);
             spec.channels = channel_table(&mut rng, cout, m * 0.5, m * 2.0, 2000);
-            let layer = Layer {
-                weights: &spec.weights,
-                channels: Channels::new(&spec.channels, cout).unwrap(),
-                in_zp: 0,
-                out: spec.out,
-                stride: usize::from(stride),
-            };
+            let layer = layer_of(&spec);
             let shape = Shape::new(h, w, 1);
             let n = shape.strided(usize::from(stride), cout).len().unwrap();
             let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
@@ -526,21 +548,9 @@ fn mcu_pointwise_every_constant_width() {
             for relu in [false, true] {
                 let n = 3;
                 let shape = Shape::new(1, n, cin);
-                let src: Vec<i8> = rand_bytes(&mut rng, n * cin)
-                    .into_iter()
-                    .map(|b| b as i8)
-                    .collect();
-                let mut spec = conv_spec(&mut rng, tag::POINTWISE, 1, cin, cout, 1, zp);
-                spec.out = rand_out(&mut rng, relu);
-                let m = 1.0 / ((cin as f64).sqrt() * 200.0);
-                spec.channels = channel_table(&mut rng, cout, m * 0.5, m * 2.0, 2000);
-                let layer = Layer {
-                    weights: &spec.weights,
-                    channels: Channels::new(&spec.channels, cout).unwrap(),
-                    in_zp: i32::from(zp),
-                    out: spec.out,
-                    stride: 1,
-                };
+                let out = rand_out(&mut rng, relu);
+                let (src, spec) = pointwise_case(&mut rng, n, cin, cout, zp, Some(out));
+                let layer = layer_of(&spec);
                 let (mut a, mut b) = (vec![0i8; n * cout], vec![0i8; n * cout]);
                 ops::pointwise(&src, shape, &mut a, cout, &layer).unwrap();
                 fast::pointwise_mcu(&src, shape, &mut b, cout, &layer).unwrap();
@@ -564,20 +574,8 @@ fn avx2_pointwise_and_head_every_tile() {
         for cout in [8usize, 16, 24, 32, 40, 48, 64] {
             for n in [1usize, 2, 3, 4, 5, 7, 9, 13] {
                 let shape = Shape::new(1, n, cin);
-                let src: Vec<i8> = rand_bytes(&mut rng, n * cin)
-                    .into_iter()
-                    .map(|b| b as i8)
-                    .collect();
-                let mut spec = conv_spec(&mut rng, tag::POINTWISE, 1, cin, cout, 1, zp);
-                let m = 1.0 / ((cin as f64).sqrt() * 200.0);
-                spec.channels = channel_table(&mut rng, cout, m * 0.5, m * 2.0, 2000);
-                let layer = Layer {
-                    weights: &spec.weights,
-                    channels: Channels::new(&spec.channels, cout).unwrap(),
-                    in_zp: i32::from(zp),
-                    out: spec.out,
-                    stride: 1,
-                };
+                let (src, spec) = pointwise_case(&mut rng, n, cin, cout, zp, None);
+                let layer = layer_of(&spec);
                 let (mut a, mut b) = (vec![0i8; n * cout], vec![0i8; n * cout]);
                 ops::pointwise(&src, shape, &mut a, cout, &layer).unwrap();
                 avx2::pointwise(&src, shape, &mut b, cout, &layer)
