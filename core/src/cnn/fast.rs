@@ -9,9 +9,11 @@
 //!
 //! Per-channel biases and multipliers are decoded once per op, and output channels are computed
 //! four at a time (one pass over the centred input per block of four weight rows). The
-//! Cortex-M7's pointwise and 3×3 convolution kernels pack weights and the centred pixel (or
-//! patch) into `i16` pairs first, so each 32-bit load feeds two multiply-accumulates
-//! (`smlabb` / `smlatt`); its depthwise kernel (and the one-channel stem) runs one channel at a
+//! Cortex-M7's pointwise kernel packs the weights of two output channels into one word,
+//! `w₀ + w₁·2²²`, so one `i32 × i32 → i64` multiply-accumulate (`smlal`) per input forms both
+//! channels' products in two fields of one sum, exact up to 64 inputs; wider layers and its
+//! 3×3 convolution pack weights and the centred pixel (or patch) into `i16` pairs, so each
+//! 32-bit load feeds two multiply-accumulates (`smlabb` / `smlatt`); its depthwise kernel (and the one-channel stem) runs one channel at a
 //! time along an output row, one pass per kernel row with its three weights in registers and
 //! each input value loaded once per pass, into accumulators that one pass then requantises.
 //! The residual add is the
@@ -688,8 +690,10 @@ pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), Ker
 }
 
 /// [`ops::pointwise`], register-lean (Cortex-M7): the pixel is centred once, then one dot
-/// product per output channel.
-#[inline(never)] // its buffers are not added to the caller's frame
+/// product per output channel. Up to 64 input channels with two output channels' weights per
+/// word (`smlal` on two fields of one sum), wider by packed `i16` pairs, and layers whose packed
+/// weights would not fit 4 KiB by bytes. Each is its own call, so only one of their buffers is
+/// on the stack at a time and each is compiled on its own.
 pub fn pointwise_mcu(
     src: &[i8],
     s: Shape,
@@ -698,60 +702,112 @@ pub fn pointwise_mcu(
     layer: &Layer<'_>,
 ) -> Result<Shape, KernelError> {
     let cin = s.c;
-    let Some(d) = Decoded::new(layer).filter(|_| cin <= MAX_FAST_CHANNELS) else {
+    if cin > MAX_FAST_CHANNELS || layer.channels.len() > MAX_FAST_CHANNELS {
         return ops::pointwise(src, s, out, cout, layer);
-    };
+    }
     let os = ops::check_pointwise(src.len(), s, out.len(), cout, layer)?;
     let (n_in, n_out) = (s.len().ok_or(KernelError)?, os.len().ok_or(KernelError)?);
-    let zp = layer.in_zp;
-    let kp = cin.div_ceil(2);
-    if kp * cout <= MAX_PAIR_WEIGHTS {
-        // Weights and the centred pixel as packed `i16` pairs: one 32-bit load feeds two
-        // multiply-accumulates (`smlabb` / `smlatt` on the Cortex-M7) instead of a byte load
-        // and a halfword load per product. An odd channel count pads with a zero weight.
-        let mut wp = [0u32; MAX_PAIR_WEIGHTS];
-        pack_rows(layer.weights, cin, &mut wp[..kp * cout]);
-        let wp = &wp[..kp * cout];
-        let mut xs = [0u32; MAX_FAST_CHANNELS / 2];
-        let xs = &mut xs[..kp];
-        let mut acc = [0i32; MAX_FAST_CHANNELS];
-        for (px, o) in src[..n_in]
-            .chunks_exact(cin)
-            .zip(out[..n_out].chunks_exact_mut(cout))
-        {
-            let (pairs, rest) = px.as_chunks::<2>();
-            for (d, v) in xs.iter_mut().zip(pairs) {
-                *d = pack_i16(i32::from(v[0]) - zp, i32::from(v[1]) - zp);
-            }
-            if let [v] = rest {
-                xs[kp - 1] = pack_i16(i32::from(*v) - zp, 0);
-            }
-            // The network's widths (48, 16 and 4 input channels) with the pair count a constant
-            // (the reduction unrolled, its loads at fixed offsets); any other through the
-            // run-time loop.
-            let acc = &mut acc[..cout];
-            match kp {
-                24 => project_pairs_k::<24>(wp, xs, acc),
-                8 => project_pairs_k::<8>(wp, xs, acc),
-                2 => project_pairs_k::<2>(wp, xs, acc),
-                _ => project_pairs(wp, xs, acc),
-            }
-            requant_pixel(&d, &layer.out, acc, o);
-        }
-        return Ok(os);
+    let (src, out) = (&src[..n_in], &mut out[..n_out]);
+    let done = if cin <= MAX_FIELD_TERMS && cout.div_ceil(2) * cin <= MAX_PAIR_WEIGHTS {
+        pointwise_fields(src, cin, out, cout, layer)
+    } else if cin.div_ceil(2) * cout <= MAX_PAIR_WEIGHTS {
+        pointwise_pairs(src, cin, out, cout, layer)
+    } else {
+        pointwise_bytes(src, cin, out, cout, layer)
+    };
+    if done {
+        Ok(os)
+    } else {
+        ops::pointwise(src, s, out, cout, layer)
     }
+}
+
+/// [`pointwise_mcu`] for at most [`MAX_FIELD_TERMS`] input channels: two output channels'
+/// weights per word, `w₀ + w₁·2²²`, so one `i32 × i32 → i64` multiply-accumulate (`smlal` on
+/// the Cortex-M7) per input channel forms both channels' products, in two fields of one sum
+/// ([`split_fields`]). `false` (nothing written) when the layer does not decode.
+#[inline(never)]
+fn pointwise_fields(
+    src: &[i8],
+    cin: usize,
+    out: &mut [i8],
+    cout: usize,
+    layer: &Layer<'_>,
+) -> bool {
+    let Some(d) = Decoded::new(layer) else {
+        return false;
+    };
+    let op = cout.div_ceil(2);
+    let mut wp = [0i32; MAX_PAIR_WEIGHTS];
+    pack_fields(layer.weights, cin, cout, &mut wp[..op * cin]);
+    let wp = &wp[..op * cin];
+    let mut xs = [0i32; MAX_FIELD_TERMS];
+    let xs = &mut xs[..cin];
+    let mut acc = [0i32; MAX_FAST_CHANNELS];
+    for (px, o) in src.chunks_exact(cin).zip(out.chunks_exact_mut(cout)) {
+        for (d, &v) in xs.iter_mut().zip(px) {
+            *d = i32::from(v) - layer.in_zp;
+        }
+        // The network's widths (48, 16 and 4 input channels) with the count a constant (the
+        // reduction unrolled, its loads at fixed offsets); any other through the run-time loop.
+        let acc = &mut acc[..2 * op];
+        match cin {
+            48 => project_fields_k::<48>(wp, xs, acc),
+            16 => project_fields_k::<16>(wp, xs, acc),
+            4 => project_fields_k::<4>(wp, xs, acc),
+            _ => project_fields(wp, xs, acc),
+        }
+        requant_pixel(&d, &layer.out, &acc[..cout], o);
+    }
+    true
+}
+
+/// [`pointwise_mcu`] for wider layers whose packed weights fit [`MAX_PAIR_WEIGHTS`]: weights and
+/// the centred pixel as packed `i16` pairs, so one 32-bit load feeds two multiply-accumulates
+/// (`smlabb` / `smlatt` on the Cortex-M7) instead of a byte load and a halfword load per
+/// product. An odd channel count pads with a zero weight.
+#[inline(never)]
+fn pointwise_pairs(src: &[i8], cin: usize, out: &mut [i8], cout: usize, layer: &Layer<'_>) -> bool {
+    let Some(d) = Decoded::new(layer) else {
+        return false;
+    };
+    let (kp, zp) = (cin.div_ceil(2), layer.in_zp);
+    let mut wp = [0u32; MAX_PAIR_WEIGHTS];
+    pack_rows(layer.weights, cin, &mut wp[..kp * cout]);
+    let wp = &wp[..kp * cout];
+    let mut xs = [0u32; MAX_FAST_CHANNELS / 2];
+    let xs = &mut xs[..kp];
+    let mut acc = [0i32; MAX_FAST_CHANNELS];
+    for (px, o) in src.chunks_exact(cin).zip(out.chunks_exact_mut(cout)) {
+        let (pairs, rest) = px.as_chunks::<2>();
+        for (d, v) in xs.iter_mut().zip(pairs) {
+            *d = pack_i16(i32::from(v[0]) - zp, i32::from(v[1]) - zp);
+        }
+        if let [v] = rest {
+            xs[kp - 1] = pack_i16(i32::from(*v) - zp, 0);
+        }
+        let acc = &mut acc[..cout];
+        project_pairs(wp, xs, acc);
+        requant_pixel(&d, &layer.out, acc, o);
+    }
+    true
+}
+
+/// [`pointwise_mcu`] on the weight bytes as stored (layers too large to pack on the stack).
+#[inline(never)]
+fn pointwise_bytes(src: &[i8], cin: usize, out: &mut [i8], cout: usize, layer: &Layer<'_>) -> bool {
+    let Some(d) = Decoded::new(layer) else {
+        return false;
+    };
     let mut x = [0i16; MAX_FAST_CHANNELS];
     let x = &mut x[..cin];
-    for (px, o) in src[..n_in]
-        .chunks_exact(cin)
-        .zip(out[..n_out].chunks_exact_mut(cout))
-    {
+    for (px, o) in src.chunks_exact(cin).zip(out.chunks_exact_mut(cout)) {
         for (d, &v) in x.iter_mut().zip(px) {
-            *d = (i32::from(v) - zp) as i16;
+            *d = (i32::from(v) - layer.in_zp) as i16;
         }
         project::<BLOCK>(layer.weights, x, &d, &layer.out, o);
     }
-    Ok(os)
+    true
 }
 
 /// Largest pointwise layer (`⌈cin/2⌉ · cout` weight pairs) [`pointwise_mcu`] packs into pairs
@@ -773,6 +829,86 @@ fn pack_rows(w: &[u8], k: usize, wp: &mut [u32]) {
         if let [v] = rest {
             row[kp - 1] = pack_i16(w8(*v), 0);
         }
+    }
+}
+
+/// Bit offset of the second field of a [`pack_fields`] word and of the sums it feeds.
+const FIELD_SHIFT: u32 = 22;
+
+/// Most input channels one field sum may hold: every product of a centred input
+/// (`|x − z| ≤ 255`) and a weight (`|w| ≤ 128`) is at most 32 640 in magnitude, and 64 of them
+/// stay below 2²¹, the first field's signed range.
+const MAX_FIELD_TERMS: usize = 64;
+
+/// Weight rows of length `k` as field words: output channels `2p` and `2p + 1` in word
+/// `p·k + i` as `w[2p][i] + w[2p+1][i]·2^FIELD_SHIFT` (an odd last channel pairs with zeros).
+/// Inlined, as [`pack_rows`].
+#[inline(always)]
+fn pack_fields(w: &[u8], k: usize, cout: usize, wp: &mut [i32]) {
+    for (p, row) in wp.chunks_exact_mut(k).enumerate() {
+        let r0 = w.get(2 * p * k..(2 * p + 1) * k).unwrap_or(&[]);
+        let r1 = w
+            .get((2 * p + 1) * k..(2 * p + 2) * k)
+            .filter(|_| 2 * p + 1 < cout);
+        for (i, d) in row.iter_mut().enumerate() {
+            let lo = r0.get(i).map_or(0, |&v| w8(v));
+            let hi = r1.and_then(|r| r.get(i)).map_or(0, |&v| w8(v));
+            *d = lo.wrapping_add(hi << FIELD_SHIFT);
+        }
+    }
+}
+
+/// The two dot products held by one field sum `Σ x·(w₀ + w₁·2^FIELD_SHIFT)`, exact when each
+/// lies in `[−2²¹, 2²¹)` ([`MAX_FIELD_TERMS`]): the low field sign-extended, then the rest.
+#[inline(always)]
+fn split_fields(a: i64) -> (i32, i32) {
+    let lo = (a as i32) << (32 - FIELD_SHIFT) >> (32 - FIELD_SHIFT);
+    // a = lo + hi·2^FIELD_SHIFT, so a >> FIELD_SHIFT (floor) is hi − 1 exactly when lo < 0.
+    // a = lo + hi·2^FIELD_SHIFT, so a >> FIELD_SHIFT (floor) is hi − 1 exactly when lo < 0.
+    (lo, ((a >> FIELD_SHIFT) as i32).wrapping_sub(lo >> 31))
+}
+
+/// [`project_fields`] for `K` input channels.
+#[inline(always)]
+fn project_fields_k<const K: usize>(wp: &[i32], xs: &[i32], acc: &mut [i32]) {
+    let Ok(xs) = <&[i32; K]>::try_from(xs) else {
+        return project_fields(wp, xs, acc);
+    };
+    let (rows, _) = wp.as_chunks::<K>();
+    // Two field rows (four output channels) per pass over the pixel: with more, LLVM spilled
+    // the accumulators (measured with `count_costmap`).
+    let mut twos = rows.chunks_exact(2);
+    let mut dq = acc.chunks_exact_mut(4);
+    for (r, d) in twos.by_ref().zip(dq.by_ref()) {
+        let (mut a0, mut a1) = (0i64, 0i64);
+        for k in 0..K {
+            let x = i64::from(xs[k]);
+            a0 += x * i64::from(r[0][k]);
+            a1 += x * i64::from(r[1][k]);
+        }
+        let ((l0, h0), (l1, h1)) = (split_fields(a0), split_fields(a1));
+        d.copy_from_slice(&[l0, h0, l1, h1]);
+    }
+    if let ([r], [d0, d1]) = (twos.remainder(), dq.into_remainder()) {
+        let a = (0..K).fold(0i64, |a, k| a + i64::from(xs[k]) * i64::from(r[k]));
+        (*d0, *d1) = split_fields(a);
+    }
+}
+
+/// The dot products of a pixel's centred inputs `xs` (at most [`MAX_FIELD_TERMS`]) with the
+/// field rows `wp` ([`pack_fields`]), two output channels per row, into `acc` (two entries a
+/// row).
+#[inline(always)]
+fn project_fields(wp: &[i32], xs: &[i32], acc: &mut [i32]) {
+    for (r, d) in wp
+        .chunks_exact(xs.len().max(1))
+        .zip(acc.chunks_exact_mut(2))
+    {
+        let a = xs
+            .iter()
+            .zip(r)
+            .fold(0i64, |a, (&x, &w)| a + i64::from(x) * i64::from(w));
+        (d[0], d[1]) = split_fields(a);
     }
 }
 
@@ -804,54 +940,6 @@ fn pair_mac(a: i32, x: u32, w: u32) -> i32 {
 #[inline(always)]
 fn emit(d: &Decoded, q: &ops::OutQuant, out: &mut [i8], co: usize, a: i32) {
     out[co] = d.out(co, d.bias(co).wrapping_add(a), q);
-}
-
-/// [`project_pairs`] for `KP` pairs per row.
-#[inline(always)]
-fn project_pairs_k<const KP: usize>(wp: &[u32], xs: &[u32], acc: &mut [i32]) {
-    let Ok(xs) = <&[u32; KP]>::try_from(xs) else {
-        return project_pairs(wp, xs, acc);
-    };
-    let (rows, _) = wp.as_chunks::<KP>();
-    // Four rows per pass over the pixel's pairs: each pair is loaded once for four
-    // multiply-accumulate pairs (two rows per pass spilled the pixel's halves to the stack).
-    // The two loop forms below are the same sums; each is the one LLVM compiles to fewer
-    // Cortex-M7 instructions at its width (measured with `count_costmap`).
-    let mut quads = rows.chunks_exact(4);
-    let mut dq = acc.chunks_exact_mut(4);
-    for (r, d) in quads.by_ref().zip(dq.by_ref()) {
-        let mut a = [0i32; 4];
-        if KP > 8 {
-            for (k, &x) in xs.iter().enumerate() {
-                for (a, r) in a.iter_mut().zip(r) {
-                    *a = pair_mac(*a, x, r[k]);
-                }
-            }
-        } else {
-            #[allow(clippy::needless_range_loop)] // see above
-            for k in 0..KP {
-                let x = xs[k];
-                for j in 0..4 {
-                    a[j] = pair_mac(a[j], x, r[j][k]);
-                }
-            }
-        }
-        d.copy_from_slice(&a);
-    }
-    let mut pairs = quads.remainder().chunks_exact(2);
-    let mut dst = dq.into_remainder().chunks_exact_mut(2);
-    for (r, d) in pairs.by_ref().zip(dst.by_ref()) {
-        let (mut a0, mut a1) = (0i32, 0i32);
-        for k in 0..KP {
-            a0 = pair_mac(a0, xs[k], r[0][k]);
-            a1 = pair_mac(a1, xs[k], r[1][k]);
-        }
-        d[0] = a0;
-        d[1] = a1;
-    }
-    if let ([r], [d]) = (pairs.remainder(), dst.into_remainder()) {
-        *d = (0..KP).fold(0, |a, k| pair_mac(a, xs[k], r[k]));
-    }
 }
 
 /// The dot products of a pixel's packed pairs `xs` with `acc.len()` rows of `xs.len()` weight
@@ -962,6 +1050,64 @@ mod tests {
             project::<4>(&w, &x, &d, &layer.out, &mut b);
             assert_eq!(a, b);
             assert!(a.iter().any(|&v| v != a[0]) || cout == 1);
+        }
+    }
+
+    /// The two dot products of every field row, exactly, up to [`MAX_FIELD_TERMS`] inputs at
+    /// the extremes of both operands (`|x − z| = 255`, `w ∈ {−128, 127}`) in every sign
+    /// combination of the two fields, and on random values; both reduction forms, every
+    /// remainder of the two-row blocks.
+    #[test]
+    fn field_sums_are_exact_at_the_bound() {
+        let mut rng = Rng::new(21);
+        let check = |k: usize, cout: usize, x: &[i32], w: &[u8]| {
+            let op = cout.div_ceil(2);
+            let mut wp = std::vec![0i32; op * k];
+            pack_fields(w, k, cout, &mut wp);
+            let want: Vec<i32> = (0..cout)
+                .map(|o| (0..k).map(|i| x[i] * w8(w[o * k + i])).sum())
+                .collect();
+            let mut got = std::vec![0i32; 2 * op];
+            project_fields(&wp, x, &mut got);
+            assert_eq!(&got[..cout], &want[..], "runtime form, {k}->{cout}");
+            let mut got_k = std::vec![0i32; 2 * op];
+            match k {
+                48 => project_fields_k::<48>(&wp, x, &mut got_k),
+                16 => project_fields_k::<16>(&wp, x, &mut got_k),
+                4 => project_fields_k::<4>(&wp, x, &mut got_k),
+                _ => project_fields(&wp, x, &mut got_k),
+            }
+            assert_eq!(&got_k[..cout], &want[..], "constant form, {k}->{cout}");
+        };
+        for k in [4usize, 16, 48, MAX_FIELD_TERMS] {
+            for cout in [1usize, 2, 3, 4, 5, 6, 7, 8] {
+                for xv in [255i32, -255] {
+                    for (a, b) in [(0x80u8, 0x80u8), (0x80, 0x7f), (0x7f, 0x80), (0x7f, 0x7f)] {
+                        let x = std::vec![xv; k];
+                        let w: Vec<u8> = (0..cout * k)
+                            .map(|i| if (i / k) % 2 == 0 { a } else { b })
+                            .collect();
+                        check(k, cout, &x, &w);
+                    }
+                }
+                for _ in 0..20 {
+                    let x: Vec<i32> = (0..k)
+                        .map(|_| match rng.below(4) {
+                            0 => 255,
+                            1 => -255,
+                            _ => rng.below(511) as i32 - 255,
+                        })
+                        .collect();
+                    let w: Vec<u8> = (0..cout * k)
+                        .map(|_| match rng.below(4) {
+                            0 => 0x80,
+                            1 => 0x7f,
+                            _ => rng.next_u32() as u8,
+                        })
+                        .collect();
+                    check(k, cout, &x, &w);
+                }
+            }
         }
     }
 }

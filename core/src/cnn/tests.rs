@@ -535,15 +535,19 @@ fn avx2_depthwise_wide_rows() {
     }
 }
 
-/// The Cortex-M7 pointwise kernel against the reference at every pair count it has a constant
-/// instance for (4, 16 and 48 input channels, and the odd counts that pad to them), with every
-/// remainder of its four- and two-row blocks, both clamp forms, and widths on the run-time
-/// loop. Exhaustive where the proptest samples.
+/// The Cortex-M7 pointwise kernels against the reference: the field kernel at every width it
+/// has a constant instance for (4, 16 and 48 input channels) and on its run-time loop up to
+/// 64, with every remainder of its two-row blocks; the pair kernel beyond 64 inputs and the
+/// byte kernel beyond the packed weights' buffer; both clamp forms. Exhaustive where the
+/// proptest samples.
 #[test]
 fn mcu_pointwise_every_constant_width() {
     let mut rng = Rng::new(12);
     let zp = -17i8;
-    for cin in [3usize, 4, 15, 16, 47, 48, 5, 20] {
+    // 4, 16 and 48 input channels (and the odd counts beside them) are the field kernel's
+    // constant widths, 64 its widest; 65 and 96 take the pair kernel, 128 with 21 outputs the
+    // byte kernel.
+    for cin in [3usize, 4, 15, 16, 47, 48, 5, 20, 63, 64, 65, 96, 128] {
         for cout in [1usize, 2, 3, 4, 5, 6, 7, 16, 21] {
             for relu in [false, true] {
                 let n = 3;
