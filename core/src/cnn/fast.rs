@@ -8,17 +8,23 @@
 //! so results are bit-identical; the tests in `cnn::tests` check it on random tensors.
 //!
 //! Per-channel biases and multipliers are decoded once per op, and output channels are computed
-//! four at a time (one pass over the centred input per block of four weight rows). The
-//! Cortex-M7's pointwise kernel packs the weights of two output channels into one word,
-//! `w₀ + w₁·2²²`, so one `i32 × i32 → i64` multiply-accumulate (`smlal`) per input forms both
-//! channels' products in two fields of one sum, exact up to 64 inputs; wider layers and its
-//! 3×3 convolution pack weights and the centred pixel (or patch) into `i16` pairs, so each
-//! 32-bit load feeds two multiply-accumulates (`smlabb` / `smlatt`); its depthwise kernel (and the one-channel stem) runs one channel at a
-//! time along an output row, one pass per kernel row with its three weights in registers and
-//! each input value loaded once per pass, into accumulators that one pass then requantises.
-//! The residual add is the
-//! tabulated [`super::wide::add`] on every target. The Cortex-M7 kernels are not inlined into
-//! the network loop, so their stack buffers never share one frame.
+//! four at a time (one pass over the centred input per block of four weight rows).
+//!
+//! The Cortex-M7 kernels:
+//! - **Pointwise**: the weights of two output channels share one word, `w₀ + w₁·2²²`, so one
+//!   `i32 × i32 → i64` multiply-accumulate (`smlal`) per input forms both channels' products in
+//!   two fields of one sum, exact up to 64 inputs. Wider layers pack weights and the centred
+//!   pixel into `i16` pairs, so each 32-bit load feeds two multiply-accumulates (`smlabb` /
+//!   `smlatt`).
+//! - **3×3 convolution**: as the wider pointwise, on the centred patch.
+//! - **Depthwise**: one channel at a time along an output row, one pass per kernel row with its
+//!   three weights in registers and each input value loaded once per pass, into accumulators
+//!   that one pass then requantises.
+//! - **Stem** (a 3×3 convolution of the one-channel image): as the depthwise, two output
+//!   channels a pass with their weights packed into fields as in the pointwise kernel.
+//!
+//! The residual add is the tabulated [`super::wide::add`] on every target. The Cortex-M7
+//! kernels are not inlined into the network loop, so their stack buffers never share one frame.
 //! Layers wider than [`MAX_FAST_CHANNELS`] (input or output) fall back to the reference kernels.
 //!
 //! The public `conv3x3_image`, `conv3x3`, `depthwise3x3`, `pointwise`, `add` and
@@ -518,30 +524,165 @@ where
                         }
                     }
                     let outs = orow[j0 * n..j1 * n].chunks_exact_mut(n).map(|o| &mut o[co]);
-                    let accs = outs.zip(acc.iter());
-                    let q = &layer.out;
-                    if d.hi {
-                        let (mant, rnd, sh1) = d.hi_params(co);
-                        let (z, lo, up) =
-                            (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
-                        if full_range(q) {
-                            for (o, &a) in accs {
-                                *o = clamp8::<true>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
-                            }
-                        } else {
-                            for (o, &a) in accs {
-                                *o = clamp8::<false>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
+                    requant_channel(outs.zip(acc.iter().copied()), d, co, &layer.out);
+                }
+            }
+        }
+    }
+}
+
+impl<C, W, F> ChannelRows<C, W, F>
+where
+    C: Fn(usize) -> usize,
+    W: Fn(usize, usize) -> i32,
+    F: Fn(usize) -> i32,
+{
+    /// [`Self::run`] when every output channel reads the same input channel (the stem): two
+    /// output channels per pass, their weights packed as `w₀ + w₁·2²²` so that one `smlal` per
+    /// tap forms both channels' products in two fields of one sum ([`row_pass_fields`]); each
+    /// field is then requantised in its own pass.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn run_pairs<T: Activation, const ST: usize>(
+        &self,
+        src: &[T],
+        row_stride: usize,
+        s: Shape,
+        os: Shape,
+        out: &mut [i8],
+        layer: &Layer<'_>,
+        d: &Decoded,
+    ) {
+        let (h, st, px, n) = (s.h, ST, self.px, self.n);
+        let row = s.w * px;
+        let orow_len = os.w * n;
+        let zp = layer.in_zp;
+        let ci = (self.chan)(0);
+        let mut buf = [0i64; ROW_SEGMENT];
+        for oy in 0..os.h {
+            // Input rows st·oy − 1 ‥ st·oy + 1; the centre one always exists.
+            let cy = st * oy;
+            let valid = [cy >= 1, true, cy + 1 < h];
+            let rows: [&[T]; 3] = core::array::from_fn(|ky| {
+                let iy = if valid[ky] { cy + ky - 1 } else { cy };
+                &src[iy * row_stride..iy * row_stride + row]
+            });
+            let orow = &mut out[oy * orow_len..(oy + 1) * orow_len];
+            for c0 in (0..n).step_by(2) {
+                let pair = [c0, c0 + 1];
+                // Biases with the padding rows' taps (read as zp) folded in, and the packed
+                // weights of the rows inside the tensor; a lone last channel pairs with zeros.
+                let mut f = [0i32; 2];
+                let mut wk = [[0i32; 3]; 3];
+                for (k, &co) in pair.iter().enumerate().filter(|&(_, &co)| co < n) {
+                    f[k] = (self.folded)(co);
+                    for ((ky, &ok), wr) in valid.iter().enumerate().zip(&mut wk) {
+                        for (kx, wv) in wr.iter_mut().enumerate() {
+                            let v = (self.weight)(co, 3 * ky + kx);
+                            if ok {
+                                *wv = wv.wrapping_add(v << (k as u32 * FIELD_SHIFT));
+                            } else {
+                                f[k] = f[k].wrapping_add(zp.wrapping_mul(v));
                             }
                         }
-                    } else {
-                        for (o, &a) in accs {
-                            *o = d.out(co, a, q);
+                    }
+                }
+                for j0 in (0..os.w).step_by(ROW_SEGMENT) {
+                    let j1 = (j0 + ROW_SEGMENT).min(os.w);
+                    let acc = &mut buf[..j1 - j0];
+                    acc.fill(0);
+                    for (ky, &ok) in valid.iter().enumerate() {
+                        if ok {
+                            row_pass_fields::<T, ST>(rows[ky], px, ci, j0, wk[ky], zp, acc);
                         }
+                    }
+                    // The low fields, then the high ones (the split differs).
+                    let seg = &mut orow[j0 * n..j1 * n];
+                    let outs = seg.chunks_exact_mut(n).map(|o| &mut o[c0]);
+                    let sums = acc.iter().map(|&a| f[0].wrapping_add(split_fields(a).0));
+                    requant_channel(outs.zip(sums), d, c0, &layer.out);
+                    if c0 + 1 < n {
+                        let outs = seg.chunks_exact_mut(n).map(|o| &mut o[c0 + 1]);
+                        let sums = acc.iter().map(|&a| f[1].wrapping_add(split_fields(a).1));
+                        requant_channel(outs.zip(sums), d, c0 + 1, &layer.out);
                     }
                 }
             }
         }
     }
+}
+
+/// Channel `co`'s outputs from their accumulators (with the bias), the channel's
+/// requantisation parameters in registers.
+#[inline(always)]
+fn requant_channel<'a>(
+    accs: impl Iterator<Item = (&'a mut i8, i32)>,
+    d: &Decoded,
+    co: usize,
+    q: &ops::OutQuant,
+) {
+    if d.hi {
+        let (mant, rnd, sh1) = d.hi_params(co);
+        let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
+        if full_range(q) {
+            for (o, a) in accs {
+                *o = clamp8::<true>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
+            }
+        } else {
+            for (o, a) in accs {
+                *o = clamp8::<false>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
+            }
+        }
+    } else {
+        for (o, a) in accs {
+            *o = d.out(co, a, q);
+        }
+    }
+}
+
+/// [`row_pass`] on field sums: `acc[j − j0] += w0·x(st·j − 1) + w1·x(st·j) + w2·x(st·j + 1)`
+/// with the weights packed two channels to a word (`w₀ + w₁·2²²`), one `smlal` a tap. Exact: nine products of `|x| ≤ 255` and `|w| ≤ 128` stay below 2²¹ in either field.
+#[inline(always)]
+fn row_pass_fields<T: Activation, const ST: usize>(
+    row: &[T],
+    px: usize,
+    ci: usize,
+    j0: usize,
+    w: [i32; 3],
+    zp: i32,
+    acc: &mut [i64],
+) {
+    let [w0, w1, w2] = w;
+    // Both factors of every product sign-extended from `i32`: one `smlal` each.
+    let mac = |o: i64, a: i32, b: i32, c: i32| {
+        o + i64::from(w0) * i64::from(a)
+            + i64::from(w1) * i64::from(b)
+            + i64::from(w2) * i64::from(c)
+    };
+    let x = |i: usize| row.get(i * px + ci).map_or(zp, |v| v.v());
+    let Some((last, body)) = acc.split_last_mut() else {
+        return;
+    };
+    if ci >= px {
+        return;
+    }
+    let i0 = ST * j0;
+    let (mut a, mut b) = (if i0 == 0 { zp } else { x(i0 - 1) }, x(i0));
+    let rest = row.get((i0 + 1) * px..).unwrap_or(&[]);
+    if ST == 1 {
+        for (o, p) in body.iter_mut().zip(rest.chunks_exact(px)) {
+            let c = p[ci].v();
+            *o = mac(*o, a, b, c);
+            (a, b) = (b, c);
+        }
+    } else {
+        for (o, p) in body.iter_mut().zip(rest.chunks_exact(2 * px)) {
+            let c = p[ci].v();
+            *o = mac(*o, a, b, c);
+            (a, b) = (c, p[px + ci].v());
+        }
+    }
+    *last = mac(*last, a, b, x(ST * (j0 + body.len()) + 1));
 }
 
 /// Accumulators per output pixel before requantisation (1 KiB of stack); longer output rows
@@ -622,9 +763,9 @@ fn stem_rows<T: Activation>(
         },
     };
     if layer.stride == 1 {
-        cols.run::<T, 1>(src, row_stride, s, os, out, layer, d);
+        cols.run_pairs::<T, 1>(src, row_stride, s, os, out, layer, d);
     } else {
-        cols.run::<T, 2>(src, row_stride, s, os, out, layer, d);
+        cols.run_pairs::<T, 2>(src, row_stride, s, os, out, layer, d);
     }
 }
 

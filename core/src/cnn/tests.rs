@@ -470,24 +470,70 @@ fn mcu_row_passes_long_rows() {
                 a, b,
                 "depthwise {w} px, stride {stride}, relu {relu}, scale {scale}"
             );
-            // The stem: one channel of the u8 image, four outputs, a padded row stride.
-            let cout = 4;
-            let img = rand_bytes(&mut rng, h * (w + 3));
-            let mut spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, cout, stride, 0);
-            spec.out = rand_out(&mut rng, relu);
-            spec.channels = channel_table(&mut rng, cout, m * 0.5, m * 2.0, 2000);
-            let layer = layer_of(&spec);
-            let shape = Shape::new(h, w, 1);
-            let n = shape.strided(usize::from(stride), cout).len().unwrap();
-            let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
-            ops::conv3x3(&img, w + 3, shape, &mut a, cout, &layer).unwrap();
-            fast::conv3x3_mcu(&img, w + 3, shape, &mut b, cout, &layer).unwrap();
-            assert_eq!(
-                a, b,
-                "stem {w} px, stride {stride}, relu {relu}, scale {scale}"
+            // The stem: one channel of the u8 image, a padded row stride; channel pairs share a
+            // pass, so odd output counts leave a lone last channel.
+            for cout in [4usize, 1, 3, 5] {
+                let zp = (rng.below(256) as i32 - 128) as i8;
+                let img = rand_bytes(&mut rng, h * (w + 3));
+                let mut spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, cout, stride, zp);
+                spec.out = rand_out(&mut rng, relu);
+                spec.channels = channel_table(&mut rng, cout, m * 0.5, m * 2.0, 2000);
+                check_stem(
+                    &img,
+                    w,
+                    h,
+                    &spec,
+                    &std::format!("{w} px, stride {stride}, relu {relu}, scale {scale}"),
+                );
+            }
+        }
+    }
+    // The stem's field sums at their bound: every pixel 0 or 255 and every weight −128 or 127,
+    // both signs in either channel of a pair, with multipliers that keep the ±2.9·10⁵ sums
+    // inside the output range (a wrong field would not hide in the clamp).
+    for (w, stride) in [(9usize, 1u8), (10, 2), (300, 1)] {
+        for (pix, wa, wb) in [
+            (255u8, 0x80u8, 0x7fu8),
+            (255, 0x7f, 0x80),
+            (0, 0x80, 0x80),
+            (255, 0x80, 0x80),
+        ] {
+            let (h, cout) = (4usize, 5usize);
+            let img: Vec<u8> = (0..h * (w + 3))
+                .map(|i| if i % 7 == 3 { 255 - pix } else { pix })
+                .collect();
+            let mut spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, cout, stride, -128);
+            spec.weights = (0..9 * cout)
+                .map(|i| if (i / 9) % 2 == 0 { wa } else { wb })
+                .collect();
+            spec.out = rand_out(&mut rng, false);
+            spec.channels = channel_table(&mut rng, cout, 1.0 / 4000.0, 1.0 / 3000.0, 20);
+            check_stem(
+                &img,
+                w,
+                h,
+                &spec,
+                &std::format!("extremes {w} px, stride {stride}, pixel {pix}"),
             );
         }
     }
+}
+
+/// [`fast::conv3x3_mcu`] of a one-channel `w × h` image (row stride `w + 3`) against the
+/// reference.
+fn check_stem(img: &[u8], w: usize, h: usize, spec: &ConvSpec, what: &str) {
+    let layer = layer_of(spec);
+    let cout = usize::from(spec.cout);
+    let shape = Shape::new(h, w, 1);
+    let n = shape.strided(usize::from(spec.stride), cout).len().unwrap();
+    let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+    ops::conv3x3(img, w + 3, shape, &mut a, cout, &layer).unwrap();
+    fast::conv3x3_mcu(img, w + 3, shape, &mut b, cout, &layer).unwrap();
+    assert_eq!(a, b, "stem {cout} channels, {what}");
+    assert!(
+        a.iter().any(|&v| v != a[0]) || n < 8,
+        "stem {what}: constant output"
+    );
 }
 
 /// The AVX2 depthwise on rows that need its larger staging buffers (4 096 and 8 192 bytes),
