@@ -45,14 +45,17 @@ pub const MAX_FAST_CHANNELS: usize = 128;
 
 /// Bias and multiplier of every output channel, decoded once per op (not once per output).
 struct Decoded {
-    /// Every channel's multiplier is below 1/4 (`s = 30 − shift ≥ 32`, as in every exported
-    /// network): [`Self::out`] then takes the one-word form of the rounding rule.
+    /// Every channel's multiplier is below 1/4 and at least 2⁻²² (`32 ≤ s = 30 − shift ≤
+    /// 31 + MAX_ZFOLD_SHIFT`, as in every exported network): [`Self::out`] then takes the
+    /// one-word form of the rounding rule with the zero point folded into its rounding term.
     hi: bool,
     /// Per channel `[bias, mantissa, e, r]` side by side (the requantisation passes read them
-    /// through one pointer, adjacent words): when [`Self::hi`], `e = s − 31` and `r = 2^(s−32)`
-    /// ([`wide::rq_hi_s`]'s shift and rounding term), else `e` is the multiplier's shift (as
-    /// `i8` bits). One table instead of three keeps the Cortex-M7 kernels' frames (which hold
-    /// it) small enough for immediate stack offsets.
+    /// through one pointer, adjacent words). When [`Self::hi`], `e = s − 31` and `r` is
+    /// `2^(s−32)` plus `z·2^e`: [`wide::rq_hi_s`]'s shift and rounding term, with the output
+    /// zero point `z` added after the shift, exactly (`⌊(h + r + z·2^e) / 2^e⌋ = ⌊(h + r) /
+    /// 2^e⌋ + z`). Otherwise `e` is the multiplier's shift (as `i8` bits). One table instead
+    /// of three keeps the Cortex-M7 kernels' frames (which hold it) small enough for immediate
+    /// stack offsets.
     rq: [[u32; 4]; MAX_FAST_CHANNELS],
 }
 
@@ -76,12 +79,17 @@ impl Decoded {
         if n > MAX_FAST_CHANNELS {
             return false;
         }
-        self.hi = (0..n).all(|c| 30 - i32::from(layer.channels.get(c).1.shift) >= 32);
+        self.hi = (0..n).all(|c| {
+            let s = 30 - i32::from(layer.channels.get(c).1.shift);
+            (32..=31 + MAX_ZFOLD_SHIFT).contains(&s)
+        });
+        let z = i32::from(layer.out.zero_point);
         for c in 0..n {
             let (b, m) = layer.channels.get(c);
             self.rq[c] = if self.hi {
                 let sh = (30 - i32::from(m.shift) - 32) as u32;
-                [b as u32, m.mantissa as u32, sh + 1, 1 << sh]
+                let r = (1i32 << sh).wrapping_add(z << (sh + 1));
+                [b as u32, m.mantissa as u32, sh + 1, r as u32]
             } else {
                 [b as u32, m.mantissa as u32, u32::from(m.shift as u8), 0]
             };
@@ -95,22 +103,22 @@ impl Decoded {
         self.rq[c][0] as i32
     }
 
-    /// Channel `c`'s mantissa, rounding term and shift for [`wide::rq_hi_s`] (when
-    /// [`Self::hi`]).
+    /// Channel `c`'s mantissa, rounding term (with the zero point) and shift for
+    /// [`wide::rq_hi_s`] (when [`Self::hi`]).
     #[inline(always)]
     fn hi_params(&self, c: usize) -> (i32, i32, u32) {
         let [_, mant, sh1, rnd] = self.rq[c];
         (mant as i32, rnd as i32, sh1)
     }
 
-    /// [`quant::to_i8`] of channel `c`'s accumulator: with every multiplier below 1/4, the
-    /// rounding rule on the product's high word ([`wide::rq_hi_s`]: same value, and `|q| < 2³⁰`
-    /// so adding the zero point cannot saturate).
+    /// [`quant::to_i8`] of channel `c`'s accumulator: when [`Self::hi`], the rounding rule on
+    /// the product's high word with the zero point in the rounding term ([`wide::rq_hi_s`]:
+    /// same value; see [`MAX_ZFOLD_SHIFT`] for why nothing overflows).
     #[inline(always)]
     fn out(&self, c: usize, acc: i32, q: &ops::OutQuant) -> i8 {
         let [_, mant, e, rnd] = self.rq[c];
         if self.hi {
-            let v = wide::rq_hi_s(acc, mant as i32, rnd as i32, e) + i32::from(q.zero_point);
+            let v = wide::rq_hi_s(acc, mant as i32, rnd as i32, e);
             v.clamp(i32::from(q.lo), i32::from(q.hi)) as i8
         } else {
             let m = Multiplier {
@@ -121,6 +129,12 @@ impl Decoded {
         }
     }
 }
+
+/// Largest shift `e = s − 31` of the one-word requantisation with the zero point folded in
+/// ([`Decoded::hi`]): the high word `h` of the product is below 2³⁰ in magnitude, the rounding
+/// term at most 2^(e−1) and `|z·2^e| ≤ 2^(e+7)`, so with `e ≤ 21` their sum stays below 2³¹.
+/// Smaller multipliers (below 2⁻²², i.e. `s > 52`) take the general rule.
+const MAX_ZFOLD_SHIFT: i32 = 21;
 
 /// Two dot products of `x` with two weight rows (each as long as `x`).
 #[inline(always)]
@@ -623,14 +637,14 @@ fn requant_channel<'a>(
 ) {
     if d.hi {
         let (mant, rnd, sh1) = d.hi_params(co);
-        let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
+        let (lo, up) = (i32::from(q.lo), i32::from(q.hi));
         if full_range(q) {
             for (o, a) in accs {
-                *o = clamp8::<true>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
+                *o = clamp8::<true>(wide::rq_hi_s(a, mant, rnd, sh1), lo, up);
             }
         } else {
             for (o, a) in accs {
-                *o = clamp8::<false>(wide::rq_hi_s(a, mant, rnd, sh1) + z, lo, up);
+                *o = clamp8::<false>(wide::rq_hi_s(a, mant, rnd, sh1), lo, up);
             }
         }
     } else {
@@ -1126,10 +1140,10 @@ fn requant_pixel(d: &Decoded, q: &ops::OutQuant, acc: &[i32], out: &mut [i8]) {
 /// is `[−128, 127]` ([`full_range`]).
 #[inline(always)]
 fn requant_pixel_hi<const FULL: bool>(d: &Decoded, q: &ops::OutQuant, acc: &[i32], out: &mut [i8]) {
-    let (z, lo, up) = (i32::from(q.zero_point), i32::from(q.lo), i32::from(q.hi));
+    let (lo, up) = (i32::from(q.lo), i32::from(q.hi));
     for ((o, &a), &[b, mant, sh1, rnd]) in out.iter_mut().zip(acc).zip(&d.rq) {
         let v = wide::rq_hi_s((b as i32).wrapping_add(a), mant as i32, rnd as i32, sh1);
-        *o = clamp8::<FULL>(v + z, lo, up);
+        *o = clamp8::<FULL>(v, lo, up);
     }
 }
 

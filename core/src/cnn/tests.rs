@@ -478,13 +478,9 @@ fn mcu_row_passes_long_rows() {
                 let mut spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, cout, stride, zp);
                 spec.out = rand_out(&mut rng, relu);
                 spec.channels = channel_table(&mut rng, cout, m * 0.5, m * 2.0, 2000);
-                check_stem(
-                    &img,
-                    w,
-                    h,
-                    &spec,
-                    &std::format!("{w} px, stride {stride}, relu {relu}, scale {scale}"),
-                );
+                let what = std::format!("{w} px, stride {stride}, relu {relu}, scale {scale}");
+                let o = check_stem(&img, w, h, &spec, &what);
+                assert!(varies(&o), "stem {what}: constant output");
             }
         }
     }
@@ -508,20 +504,16 @@ fn mcu_row_passes_long_rows() {
                 .collect();
             spec.out = rand_out(&mut rng, false);
             spec.channels = channel_table(&mut rng, cout, 1.0 / 4000.0, 1.0 / 3000.0, 20);
-            check_stem(
-                &img,
-                w,
-                h,
-                &spec,
-                &std::format!("extremes {w} px, stride {stride}, pixel {pix}"),
-            );
+            let what = std::format!("extremes {w} px, stride {stride}, pixel {pix}");
+            let o = check_stem(&img, w, h, &spec, &what);
+            assert!(varies(&o), "stem {what}: constant output");
         }
     }
 }
 
 /// [`fast::conv3x3_mcu`] of a one-channel `w × h` image (row stride `w + 3`) against the
-/// reference.
-fn check_stem(img: &[u8], w: usize, h: usize, spec: &ConvSpec, what: &str) {
+/// reference; returns the output.
+fn check_stem(img: &[u8], w: usize, h: usize, spec: &ConvSpec, what: &str) -> Vec<i8> {
     let layer = layer_of(spec);
     let cout = usize::from(spec.cout);
     let shape = Shape::new(h, w, 1);
@@ -530,10 +522,12 @@ fn check_stem(img: &[u8], w: usize, h: usize, spec: &ConvSpec, what: &str) {
     ops::conv3x3(img, w + 3, shape, &mut a, cout, &layer).unwrap();
     fast::conv3x3_mcu(img, w + 3, shape, &mut b, cout, &layer).unwrap();
     assert_eq!(a, b, "stem {cout} channels, {what}");
-    assert!(
-        a.iter().any(|&v| v != a[0]) || n < 8,
-        "stem {what}: constant output"
-    );
+    a
+}
+
+/// Whether `v` holds at least two different values.
+fn varies(v: &[i8]) -> bool {
+    v.iter().any(|&x| x != v[0])
 }
 
 /// The AVX2 depthwise on rows that need its larger staging buffers (4 096 and 8 192 bytes),
@@ -578,6 +572,79 @@ fn avx2_depthwise_wide_rows() {
         // Whatever the AVX2 kernel declines, the dispatcher still computes exactly.
         fast::depthwise3x3(&src, shape, &mut b, &layer).unwrap();
         assert_eq!(a, b);
+    }
+}
+
+/// The Cortex-M7 requantisation folds the output zero point into its rounding term for
+/// multipliers down to 2⁻²² and takes the general rule below: pointwise, depthwise and stem
+/// kernels against the references on both sides of that edge and far below it (2⁻³⁰, where a
+/// folded zero point would overflow), at the extreme zero points, with biases large enough
+/// that the outputs span their range.
+#[test]
+fn mcu_zero_point_fold_edges() {
+    let mut rng = Rng::new(41);
+    let (p22, p30) = (4194304.0, 1073741824.0);
+    for (m_lo, m_hi, bias) in [
+        (1.05 / p22, 1.95 / p22, 1 << 28),
+        (0.55 / p22, 0.95 / p22, 1 << 28),
+        (1.05 / p30, 1.95 / p30, 1 << 30),
+    ] {
+        for zp_out in [-128i8, 127, 0, -3] {
+            let out = OutQuant {
+                zero_point: zp_out,
+                lo: -128,
+                hi: 127,
+            };
+            let table = |rng: &mut Rng, n: usize| channel_table(rng, n, m_lo, m_hi, bias);
+            // Pointwise 16 → 5 over 7 pixels.
+            let (n, cin, cout) = (7usize, 16usize, 5usize);
+            let (src, mut spec) = pointwise_case(&mut rng, n, cin, cout, 9, Some(out));
+            spec.channels = table(&mut rng, cout);
+            let layer = layer_of(&spec);
+            let shape = Shape::new(1, n, cin);
+            let (mut a, mut b) = (vec![0i8; n * cout], vec![0i8; n * cout]);
+            ops::pointwise(&src, shape, &mut a, cout, &layer).unwrap();
+            fast::pointwise_mcu(&src, shape, &mut b, cout, &layer).unwrap();
+            assert_eq!(
+                a, b,
+                "pointwise, multipliers {m_lo:e}.., zero point {zp_out}"
+            );
+            if zp_out.unsigned_abs() < 100 {
+                assert!(
+                    varies(&a),
+                    "pointwise, zero point {zp_out}: constant output"
+                );
+            }
+            // Depthwise and stem, 5 × 9, both strides.
+            for stride in [1u8, 2] {
+                let (h, w, c) = (5usize, 9usize, 3usize);
+                let shape = Shape::new(h, w, c);
+                let src: Vec<i8> = rand_bytes(&mut rng, h * w * c)
+                    .into_iter()
+                    .map(|b| b as i8)
+                    .collect();
+                let mut spec = conv_spec(&mut rng, tag::DEPTHWISE3X3, 1, c, c, stride, -5);
+                spec.out = out;
+                spec.channels = table(&mut rng, c);
+                let layer = layer_of(&spec);
+                let n = shape.strided(usize::from(stride), c).len().unwrap();
+                let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+                ops::depthwise3x3(&src, shape, &mut a, &layer).unwrap();
+                fast::depthwise3x3_mcu(&src, shape, &mut b, &layer).unwrap();
+                assert_eq!(a, b, "depthwise stride {stride}, zero point {zp_out}");
+                let img = rand_bytes(&mut rng, h * (w + 3));
+                let mut spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, 3, stride, 0);
+                spec.out = out;
+                spec.channels = table(&mut rng, 3);
+                check_stem(
+                    &img,
+                    w,
+                    h,
+                    &spec,
+                    &std::format!("zero point {zp_out}, multipliers {m_lo:e}.."),
+                );
+            }
+        }
     }
 }
 
