@@ -534,7 +534,7 @@ where
                     acc.fill(f);
                     for (ky, &ok) in valid.iter().enumerate() {
                         if ok {
-                            row_pass::<T, ST>(rows[ky], px, ci, j0, wk[ky], zp, acc);
+                            row_pass::<T, _, ST>(rows[ky], px, ci, j0, zp, acc, taps_i32(wk[ky]));
                         }
                     }
                     let outs = orow[j0 * n..j1 * n].chunks_exact_mut(n).map(|o| &mut o[co]);
@@ -553,7 +553,7 @@ where
 {
     /// [`Self::run`] when every output channel reads the same input channel (the stem): two
     /// output channels per pass, their weights packed as `w₀ + w₁·2²²` so that one `smlal` per
-    /// tap forms both channels' products in two fields of one sum ([`row_pass_fields`]); each
+    /// tap forms both channels' products in two fields of one sum ([`taps_fields`]); each
     /// field is then requantised in its own pass.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
@@ -607,7 +607,15 @@ where
                     acc.fill(0);
                     for (ky, &ok) in valid.iter().enumerate() {
                         if ok {
-                            row_pass_fields::<T, ST>(rows[ky], px, ci, j0, wk[ky], zp, acc);
+                            row_pass::<T, _, ST>(
+                                rows[ky],
+                                px,
+                                ci,
+                                j0,
+                                zp,
+                                acc,
+                                taps_fields(wk[ky]),
+                            );
                         }
                     }
                     // The low fields, then the high ones (the split differs).
@@ -654,73 +662,28 @@ fn requant_channel<'a>(
     }
 }
 
-/// [`row_pass`] on field sums: `acc[j − j0] += w0·x(st·j − 1) + w1·x(st·j) + w2·x(st·j + 1)`
-/// with the weights packed two channels to a word (`w₀ + w₁·2²²`), one `smlal` a tap. Exact: nine products of `|x| ≤ 255` and `|w| ≤ 128` stay below 2²¹ in either field.
-#[inline(always)]
-fn row_pass_fields<T: Activation, const ST: usize>(
-    row: &[T],
-    px: usize,
-    ci: usize,
-    j0: usize,
-    w: [i32; 3],
-    zp: i32,
-    acc: &mut [i64],
-) {
-    let [w0, w1, w2] = w;
-    // Both factors of every product sign-extended from `i32`: one `smlal` each.
-    let mac = |o: i64, a: i32, b: i32, c: i32| {
-        o + i64::from(w0) * i64::from(a)
-            + i64::from(w1) * i64::from(b)
-            + i64::from(w2) * i64::from(c)
-    };
-    let x = |i: usize| row.get(i * px + ci).map_or(zp, |v| v.v());
-    let Some((last, body)) = acc.split_last_mut() else {
-        return;
-    };
-    if ci >= px {
-        return;
-    }
-    let i0 = ST * j0;
-    let (mut a, mut b) = (if i0 == 0 { zp } else { x(i0 - 1) }, x(i0));
-    let rest = row.get((i0 + 1) * px..).unwrap_or(&[]);
-    if ST == 1 {
-        for (o, p) in body.iter_mut().zip(rest.chunks_exact(px)) {
-            let c = p[ci].v();
-            *o = mac(*o, a, b, c);
-            (a, b) = (b, c);
-        }
-    } else {
-        for (o, p) in body.iter_mut().zip(rest.chunks_exact(2 * px)) {
-            let c = p[ci].v();
-            *o = mac(*o, a, b, c);
-            (a, b) = (c, p[px + ci].v());
-        }
-    }
-    *last = mac(*last, a, b, x(ST * (j0 + body.len()) + 1));
-}
-
 /// Accumulators per output pixel before requantisation (1 KiB of stack); longer output rows
 /// go in segments of this many.
 const ROW_SEGMENT: usize = 256;
 
 /// Adds one kernel row's three taps to the accumulators of outputs `j0 ‥ j0 + acc.len()` of
-/// an output row: `acc[j − j0] += w0·x(st·j − 1) + w1·x(st·j) + w2·x(st·j + 1)` with `x(i)`
-/// channel `ci` of pixel `i` of `row` (`px` values a pixel) and `x(−1)`, `x(w)` the zero point
-/// (padding columns). Each input value is loaded once; the three weights and the two previous
-/// values stay in registers.
+/// an output row: `acc[j − j0] = mac(acc[j − j0], x(st·j − 1), x(st·j), x(st·j + 1))` with
+/// `x(i)` channel `ci` of pixel `i` of `row` (`px` values a pixel) and `x(−1)`, `x(w)` the zero
+/// point (padding columns); `mac` adds the three weighted taps ([`taps_i32`] for one channel,
+/// [`taps_fields`] for a channel pair). Each input value is loaded once; the three weights and
+/// the two previous values stay in registers.
 // Inlined: as a call, 0.7 M more Cortex-M7 instructions per Qvga inference for 7 KB less
 // `.text`.
 #[inline(always)]
-fn row_pass<T: Activation, const ST: usize>(
+fn row_pass<T: Activation, A: Copy, const ST: usize>(
     row: &[T],
     px: usize,
     ci: usize,
     j0: usize,
-    w: [i32; 3],
     zp: i32,
-    acc: &mut [i32],
+    acc: &mut [A],
+    mac: impl Fn(A, i32, i32, i32) -> A,
 ) {
-    let [w0, w1, w2] = w;
     let x = |i: usize| row.get(i * px + ci).map_or(zp, |v| v.v());
     let Some((last, body)) = acc.split_last_mut() else {
         return;
@@ -734,19 +697,37 @@ fn row_pass<T: Activation, const ST: usize>(
     if ST == 1 {
         for (o, p) in body.iter_mut().zip(rest.chunks_exact(px)) {
             let c = p[ci].v();
-            *o = o.wrapping_add(w0 * a + w1 * b + w2 * c);
+            *o = mac(*o, a, b, c);
             (a, b) = (b, c);
         }
     } else {
         for (o, p) in body.iter_mut().zip(rest.chunks_exact(2 * px)) {
             let c = p[ci].v();
-            *o = o.wrapping_add(w0 * a + w1 * b + w2 * c);
+            *o = mac(*o, a, b, c);
             (a, b) = (c, p[px + ci].v());
         }
     }
     // The last output's right tap: the next pixel, or the padding past the row's end.
-    let c = x(ST * (j0 + body.len()) + 1);
-    *last = last.wrapping_add(w0 * a + w1 * b + w2 * c);
+    *last = mac(*last, a, b, x(ST * (j0 + body.len()) + 1));
+}
+
+/// One kernel row's three taps of one channel, added to its `i32` accumulator (wrapping, as the
+/// reference).
+#[inline(always)]
+fn taps_i32([w0, w1, w2]: [i32; 3]) -> impl Fn(i32, i32, i32, i32) -> i32 {
+    move |o, a, b, c| o.wrapping_add(w0 * a + w1 * b + w2 * c)
+}
+
+/// One kernel row's three taps of a channel pair, weights packed as `w₀ + w₁·2²²`, added to the
+/// pair's field sum: both factors of every product sign-extended from `i32`, one `smlal` each.
+/// Exact: nine products of `|x| ≤ 255` and `|w| ≤ 128` stay below 2²¹ in either field.
+#[inline(always)]
+fn taps_fields([w0, w1, w2]: [i32; 3]) -> impl Fn(i64, i32, i32, i32) -> i64 {
+    move |o, a, b, c| {
+        o + i64::from(w0) * i64::from(a)
+            + i64::from(w1) * i64::from(b)
+            + i64::from(w2) * i64::from(c)
+    }
 }
 
 /// [`conv3x3_mcu`] of a one-channel input (the stem on the image) by row passes, as
