@@ -543,14 +543,7 @@ where
             }
         }
     }
-}
 
-impl<C, W, F> ChannelRows<C, W, F>
-where
-    C: Fn(usize) -> usize,
-    W: Fn(usize, usize) -> i32,
-    F: Fn(usize) -> i32,
-{
     /// [`Self::run`] when every output channel reads the same input channel (the stem): two
     /// output channels per pass, their weights packed as `w₀ + w₁·2²²` so that one `smlal` per
     /// tap forms both channels' products in two fields of one sum ([`taps_fields`]); each
