@@ -63,7 +63,9 @@ pub(crate) fn rq_hi(x: i32, mant: u32, sh: u32) -> i32 {
     }
 }
 
-/// [`rq_hi`] on the signed product, with `rnd = 2^sh` and `sh1 = sh + 1`: the high word of
+/// [`rq_hi`] on the signed product, with `rnd = 2^sh` and `sh1 = sh + 1` (a caller may add
+/// `z·2^sh1` to `rnd` to have the zero point `z` added after the shift, while `|rnd| < 2²⁹`;
+/// see `fast::MAX_ZFOLD_SHIFT`): the high word of
 /// `x·m − [x < 0]` is, for either sign, the one the rule rounds (for a negative `x` the −1
 /// turns the floor of the product into the half-away-from-zero rounding of its magnitude:
 /// `⌊(p − 1 + 2^(k−1)) / 2^k⌋ = −⌊(|p| + 2^(k−1)) / 2^k⌋`), then one add and one arithmetic
@@ -73,7 +75,7 @@ pub(crate) fn rq_hi(x: i32, mant: u32, sh: u32) -> i32 {
 pub(crate) fn rq_hi_s(x: i32, mant: i32, rnd: i32, sh1: u32) -> i32 {
     // Both factors signed (the mantissa is below 2³¹): one `smull`.
     let p = i64::from(x) * i64::from(mant) - i64::from((x as u32) >> 31);
-    // |p| < 2⁶², so the high word is below 2³⁰ in magnitude and adding `rnd ≤ 2²⁹` cannot
+    // |p| < 2⁶², so the high word is below 2³⁰ in magnitude and adding `|rnd| < 2²⁹` cannot
     // overflow.
     (((p >> 32) as i32) + rnd) >> (sh1 & 31)
 }
