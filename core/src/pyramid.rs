@@ -95,6 +95,46 @@ struct Level {
     height: usize,
 }
 
+/// The geometry between one pyramid level and level 0, as the resizer maps pixel centres:
+/// `x₀ = (x + 0.5)·W₀/W_l − 0.5` (and the same with heights). Successive levels compose
+/// exactly, since each is resized from the one before with the ratio of their sizes.
+///
+/// ORB-SLAM2 and OpenCV report `x·s^l` instead, which lies `0.5·(s^l − 1)` px up and left of
+/// the pixel's centre (1.3 px at level 7 of 1.2) and drifts with the rounding of the level's
+/// size.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LevelMap {
+    rx: f32,
+    ry: f32,
+}
+
+impl LevelMap {
+    /// Level 0's map to itself.
+    pub const IDENTITY: Self = Self { rx: 1.0, ry: 1.0 };
+
+    /// `(W₀/W_l, H₀/H_l)`: level-0 pixels per level pixel, per axis.
+    pub fn ratios(&self) -> (f32, f32) {
+        (self.rx, self.ry)
+    }
+
+    /// Level-0 coordinates of the level point (`x`, `y`).
+    pub fn to_base(&self, x: f32, y: f32) -> (f32, f32) {
+        if *self == Self::IDENTITY {
+            return (x, y);
+        }
+        ((x + 0.5) * self.rx - 0.5, (y + 0.5) * self.ry - 0.5)
+    }
+
+    /// Level coordinates of the level-0 point (`x`, `y`): the inverse of
+    /// [`LevelMap::to_base`].
+    pub fn to_level(&self, x: f32, y: f32) -> (f32, f32) {
+        if *self == Self::IDENTITY {
+            return (x, y);
+        }
+        ((x + 0.5) / self.rx - 0.5, (y + 0.5) / self.ry - 0.5)
+    }
+}
+
 /// Per-level scale tables of a pyramid (ORB-SLAM2's `mvScaleFactor`, `mvLevelSigma2`…).
 #[derive(Clone, Copy, Debug)]
 pub struct Scales {
@@ -341,6 +381,29 @@ impl<const BYTES: usize> Pyramid<BYTES> {
         .ok()
     }
 
+    /// How the pixels of level `l` map to level 0 ([`LevelMap`]); the identity for level 0
+    /// and for a level that was not built.
+    pub fn level_map(&self, l: usize) -> LevelMap {
+        if l == 0 || l >= self.built {
+            return LevelMap::IDENTITY;
+        }
+        let (b, v) = (self.levels[0], self.levels[l]);
+        LevelMap {
+            rx: b.width as f32 / v.width as f32,
+            ry: b.height as f32 / v.height as f32,
+        }
+    }
+
+    /// Level-0 coordinates of the point (`x`, `y`) of level `l` ([`LevelMap::to_base`]).
+    pub fn to_base(&self, l: usize, x: f32, y: f32) -> (f32, f32) {
+        self.level_map(l).to_base(x, y)
+    }
+
+    /// Level-`l` coordinates of the level-0 point (`x`, `y`) ([`LevelMap::to_level`]).
+    pub fn to_level(&self, l: usize, x: f32, y: f32) -> (f32, f32) {
+        self.level_map(l).to_level(x, y)
+    }
+
     /// Feeds every built level to a digest.
     pub fn digest_into(&self, d: &mut crate::digest::Digest) {
         d.u32(self.built as u32);
@@ -498,6 +561,63 @@ pub fn resize_bilinear_scalar(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A bright Gaussian blob's intensity centroid, found at every level and mapped back by
+    /// [`Pyramid::to_base`], lands where it was drawn at level 0; the ORB-SLAM2 mapping
+    /// `x·s^l` misses it by `0.5·(s^l − 1)` px.
+    #[test]
+    fn level_map_puts_level_pixels_where_they_came_from() {
+        const W: usize = 320;
+        const H: usize = 240;
+        let (cx, cy, sigma) = (150.3f32, 100.7f32, 7.0f32);
+        let px: std::vec::Vec<u8> = (0..W * H)
+            .map(|i| {
+                let (x, y) = ((i % W) as f32 - cx, (i / W) as f32 - cy);
+                let g = libm::expf(-(x * x + y * y) / (2.0 * sigma * sigma));
+                (20.0 + 200.0 * g + 0.5) as u8
+            })
+            .collect();
+        let mut pyr = std::boxed::Box::new(Pyramid::<{ pyramid_bytes(W, H, 8, 1.2) }>::new());
+        pyr.build(&ImageView::packed(&px, W, H).unwrap(), 8, 1.2)
+            .unwrap();
+        for l in 0..8 {
+            let img = pyr.level(l).unwrap();
+            let (mut sw, mut sx, mut sy) = (0f64, 0f64, 0f64);
+            for y in 0..img.height() {
+                for x in 0..img.width() {
+                    let v = f64::from(img.get(x, y)).max(20.0) - 20.0;
+                    sw += v;
+                    sx += v * x as f64;
+                    sy += v * y as f64;
+                }
+            }
+            let (lx, ly) = ((sx / sw) as f32, (sy / sw) as f32);
+            let (bx, by) = pyr.to_base(l, lx, ly);
+            assert!(
+                (bx - cx).abs() < 0.06 && (by - cy).abs() < 0.06,
+                "level {l}: ({bx}, {by})"
+            );
+            let (ix, iy) = pyr.to_level(l, bx, by);
+            assert!(
+                (ix - lx).abs() < 1e-3 && (iy - ly).abs() < 1e-3,
+                "level {l}"
+            );
+            let s = pyr.scales().scale(l);
+            if l >= 5 {
+                let miss = (lx * s - cx).abs().max((ly * s - cy).abs());
+                assert!(miss > 0.8, "level {l}: x·s misses by {miss}");
+            }
+        }
+        assert_eq!(pyr.level_map(0), LevelMap::IDENTITY);
+        assert_eq!(pyr.to_base(0, 10.3, 4.7), (10.3, 4.7));
+        assert_eq!(pyr.level_map(8), LevelMap::IDENTITY);
+        let (rx, ry) = pyr.level_map(3).ratios();
+        let l3 = pyr.level(3).unwrap();
+        assert_eq!(
+            (rx, ry),
+            (W as f32 / l3.width() as f32, H as f32 / l3.height() as f32)
+        );
+    }
 
     #[test]
     fn level_sizes_match_orbslam() {

@@ -8,7 +8,10 @@
 //! column is refined by the sum of absolute differences of 11×11 windows (each minus its centre
 //! pixel) at the left keypoint's level, sliding ±[`SAD_SEARCH_RADIUS`] px; a best at either end
 //! is rejected; a parabola through the best three SADs gives the sub-pixel offset, rejected
-//! beyond ±1 px (or when the fit degenerates). Finally matches whose SAD is at least
+//! beyond ±1 px (or when the fit degenerates). The windows sit on the keypoints' pixels at the
+//! level ([`crate::pyramid::LevelMap`]), so the disparity is that of the left keypoint's pixel,
+//! in level-0 pixels, and `u_r` = the left keypoint's (sub-pixel) column minus it. Finally
+//! matches whose SAD is at least
 //! [`SAD_MEDIAN_FACTOR`] × the median SAD are dropped.
 //!
 //! Right keypoints are indexed by a sort on (y, index), so no per-row lists are needed; memory is
@@ -285,10 +288,13 @@ pub fn match_into<const B: usize, const N: usize>(
         let (Some(li), Some(ri)) = (left_pyr.level(lvl), right_pyr.level(lvl)) else {
             continue;
         };
-        let inv = scales.inv_scale(lvl);
-        let su_l = crate::math::round_to_i32(u_l * inv) as isize;
-        let sv_l = crate::math::round_to_i32(kl.y * inv) as isize;
-        let su_r0 = crate::math::round_to_i32(rkp[best.1].x * inv) as isize;
+        // The keypoints' pixels at the level (their sub-pixel offsets are below half a pixel).
+        let map = left_pyr.level_map(lvl);
+        let (xl, yl) = map.to_level(u_l, kl.y);
+        let (xr, _) = map.to_level(rkp[best.1].x, rkp[best.1].y);
+        let su_l = crate::math::round_to_i32(xl) as isize;
+        let sv_l = crate::math::round_to_i32(yl) as isize;
+        let su_r0 = crate::math::round_to_i32(xr) as isize;
         let (lw, lh) = (li.width() as isize, li.height() as isize);
         if su_l - w < 0 || su_l + w >= lw || sv_l - w < 0 || sv_l + w >= lh {
             continue;
@@ -322,8 +328,11 @@ pub fn match_into<const B: usize, const N: usize>(
         if !(-1.0..=1.0).contains(&delta) {
             continue;
         }
-        let mut u_r = scales.scale(lvl) * (su_r0 as f32 + best_inc as f32 + delta);
-        let mut disparity = u_l - u_r;
+        // The SAD window is centred on the left keypoint's pixel, so the disparity is that
+        // pixel's, in level-0 pixels; `u_r` carries the left keypoint's sub-pixel offset.
+        let (rx, _) = map.ratios();
+        let mut disparity = (su_l as f32 - (su_r0 as f32 + best_inc as f32 + delta)) * rx;
+        let mut u_r = u_l - disparity;
         if !(disparity >= min_d && disparity < max_d) {
             continue;
         }

@@ -8,7 +8,7 @@
 //! projection error is below EPS_PX / the same denominator.
 
 use ivslam_core::matcher::hamming;
-use ivslam_core::orb::Config;
+use ivslam_core::orb::{CellBudget, Config};
 use ivslam_host::frontend::{load_gray, Extractor};
 use ivslam_tests::dataset;
 use std::path::Path;
@@ -19,8 +19,12 @@ const NFEATURES: usize = 1000;
 type Feat = (Vec<(f64, f64)>, Vec<[u8; 32]>, (usize, usize));
 
 fn extract(ex: &mut Extractor, path: &Path) -> Feat {
+    extract_with(ex, path, &Config::new(NFEATURES))
+}
+
+fn extract_with(ex: &mut Extractor, path: &Path, cfg: &Config) -> Feat {
     let img = load_gray(path).unwrap();
-    ex.run(&img, None, &Config::new(NFEATURES)).unwrap();
+    ex.run(&img, None, cfg).unwrap();
     let xy = ex
         .features
         .keypoints()
@@ -154,4 +158,72 @@ fn bikes_blur_1_to_2() {
 #[test]
 fn leuven_light_1_to_4() {
     check("leuven", 4, 0.47, 0.33);
+}
+
+/// OpenCV's mean matching score over the ten pairs below (ORB, 1000 features, scaleFactor 1.2,
+/// nlevels 8, fastThreshold 20; OpenCV 5.1.0), as `host/benches/orb_vs_opencv.py` measures it
+/// with the same definitions. The bench prints both sides in one run; this is its figure.
+const OPENCV_MEAN_MS: f64 = 0.3648;
+
+/// Mean (repeatability, matching score) over graf, boat, bikes, leuven and wall, pairs 1→2
+/// and 1→4 (the bench's table), with `cfg`.
+fn mean_over_sets(cfg: &Config) -> Option<(f64, f64)> {
+    let root = dataset("oxford_affine")?;
+    let mut ex = Extractor::boxed();
+    let (mut rep, mut ms) = (0.0, 0.0);
+    for set in ["graf", "boat", "bikes", "leuven", "wall"] {
+        let dir = root.join(set);
+        let a = extract_with(&mut ex, &dir.join("img1.png"), cfg);
+        for k in [2, 4] {
+            let b = extract_with(&mut ex, &dir.join(format!("img{k}.png")), cfg);
+            let (r, m) = evaluate(&a, &b, &homography(&dir.join(format!("H1to{k}p"))));
+            rep += r / 10.0;
+            ms += m / 10.0;
+        }
+    }
+    eprintln!(
+        "{cfg:?}: mean repeatability {rep:.4}, matching score {ms:.4} ({:.3} of OpenCV's)",
+        ms / OPENCV_MEAN_MS
+    );
+    Some((rep, ms))
+}
+
+/// ORB-SLAM2's grid (30 px cells, equal shares: what tracking uses): measured 0.540 / 0.335
+/// (0.917 of OpenCV's matching score).
+#[test]
+fn default_grid_mean_over_all_pairs() {
+    let Some((rep, ms)) = mean_over_sets(&Config::new(NFEATURES)) else {
+        return;
+    };
+    assert!(rep >= 0.53 && ms >= 0.33, "{rep:.4} / {ms:.4}");
+}
+
+/// The grid kept, at or above OpenCV's matching score: 30 px cells whose shares follow the
+/// corner mass they found (at least one each), twice the level's budget selected; measured
+/// 0.594 / 0.375 (1.028 of OpenCV's).
+#[test]
+fn mass_budget_grid_matches_opencv() {
+    let cfg = Config {
+        cell_budget: CellBudget::Mass,
+        share_scale: 2,
+        ..Config::new(NFEATURES)
+    };
+    let Some((_, ms)) = mean_over_sets(&cfg) else {
+        return;
+    };
+    assert!(ms >= OPENCV_MEAN_MS, "{ms:.4} < OpenCV's {OPENCV_MEAN_MS}");
+}
+
+/// The plain equal-share grid on 8 px cells, at or above OpenCV's matching score: measured
+/// 0.595 / 0.374 (1.026 of OpenCV's).
+#[test]
+fn fine_grid_matches_opencv() {
+    let cfg = Config {
+        cell_px: 8,
+        ..Config::new(NFEATURES)
+    };
+    let Some((_, ms)) = mean_over_sets(&cfg) else {
+        return;
+    };
+    assert!(ms >= OPENCV_MEAN_MS, "{ms:.4} < OpenCV's {OPENCV_MEAN_MS}");
 }

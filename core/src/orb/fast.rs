@@ -76,6 +76,25 @@ fn score_from_diffs(d: &[i16; 16]) -> u8 {
     (best - 1).clamp(0, 254) as u8
 }
 
+/// [`score_from_diffs`] of four pixels at once, lane-wise: `d[k][n]` is circle pixel `k` of
+/// pixel `n` in lanes 0–3 and its negation in lanes 4–7, so that both sides take arc minima
+/// (one 8-lane `i16` vector per step, the same doubling windows).
+#[inline]
+fn scores4_from_diffs(d: &[[i16; 8]; 16]) -> [u8; 4] {
+    let m2: [[i16; 8]; 24] =
+        core::array::from_fn(|i| core::array::from_fn(|n| d[i & 15][n].min(d[(i + 1) & 15][n])));
+    let m4: [[i16; 8]; 20] =
+        core::array::from_fn(|i| core::array::from_fn(|n| m2[i][n].min(m2[i + 2][n])));
+    let mut best = [i16::MIN; 8];
+    for k in 0..16 {
+        for n in 0..8 {
+            let arc = m4[k][n].min(m4[k + 4][n]).min(d[(k + 8) & 15][n]);
+            best[n] = best[n].max(arc);
+        }
+    }
+    core::array::from_fn(|n| (best[n].max(best[n + 4]) - 1).clamp(0, 254) as u8)
+}
+
 /// Pixels per block of the row kernel [`score_row_blocks`] (one AVX2 register of bytes).
 pub const BLOCK: usize = 32;
 
@@ -347,6 +366,53 @@ fn run4(b0: bool, b1: bool, b2: bool, b3: bool, b4: bool, b5: bool, b6: bool, b7
         | (a56 & a70)
         | (a67 & a01)
         | (a70 & a12)
+}
+
+/// FAST score of the pixel (`x`, `y`) whatever the threshold (0 where no 9-arc differs from the
+/// centre by more than 1): the value [`score_row`] gives it at any `t` it passes. The sub-pixel
+/// refinement of a kept corner reads it at the corner's four neighbours. Same precondition as
+/// [`score_row`].
+pub fn score_at(img: &ImageView<'_>, x: usize, y: usize) -> u8 {
+    let c = i16::from(img.get(x, y));
+    let d: [i16; 16] = core::array::from_fn(|k| {
+        let (dx, dy) = CIRCLE[k];
+        let p = img.get(
+            (x as isize + isize::from(dx)) as usize,
+            (y as isize + isize::from(dy)) as usize,
+        );
+        i16::from(p) - c
+    });
+    score_from_diffs(&d)
+}
+
+/// FAST scores ([`score_at`]) of the four neighbours of (`x`, `y`): left, right, up, down.
+/// The 9×9 window around them is read once and the four scores run lane-wise (the sub-pixel
+/// refinement of every kept corner needs them). Precondition: (`x`, `y`) at least
+/// `FAST_RADIUS + 1` px inside `img` (else all four are 0).
+pub fn cross_scores(img: &ImageView<'_>, x: usize, y: usize) -> [u8; 4] {
+    const R: usize = FAST_RADIUS + 1;
+    const CENTRES: [(usize, usize); 4] = [(R - 1, R), (R + 1, R), (R, R - 1), (R, R + 1)];
+    if x < R || y < R || x + R >= img.width() || y + R >= img.height() {
+        return [0; 4];
+    }
+    let mut win = [[0u8; 2 * R + 1]; 2 * R + 1];
+    for (r, w) in win.iter_mut().enumerate() {
+        let Some(row) = img.row(y + r - R).get(x - R..=x + R) else {
+            return [0; 4];
+        };
+        w.copy_from_slice(row);
+    }
+    let mut d = [[0i16; 8]; 16];
+    for (n, &(cx, cy)) in CENTRES.iter().enumerate() {
+        let c = i16::from(win[cy][cx]);
+        for (k, &(dx, dy)) in CIRCLE.iter().enumerate() {
+            let (px, py) = (cx as isize + isize::from(dx), cy as isize + isize::from(dy));
+            let v = i16::from(win[py as usize][px as usize]) - c;
+            d[k][n] = v;
+            d[k][n + 4] = -v;
+        }
+    }
+    scores4_from_diffs(&d)
 }
 
 /// Total contrast of the circle around (`x`, `y`): `Σ |p − c|` over the 16 pixels (≤ 4080).

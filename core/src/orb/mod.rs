@@ -34,9 +34,17 @@
 //! the first threshold, would be cut): the same features, less work.
 //!
 //! **Invariants**: keypoints lie at least [`EDGE_THRESHOLD`] px inside their level, so the
-//! orientation disc and the rotated pattern never leave the image; coordinates are reported at
-//! level 0 (`x_level · s^level`). Output order: by level, then (response ↓, y, x). Integer
-//! arithmetic except the per-keypoint angle, rotation and costmap weights (libm, `f32`): the
+//! orientation disc and the rotated pattern never leave the image.
+//!
+//! **Position**: each kept corner is refined to sub-pixel precision at its level, per axis by
+//! the vertex of the parabola through its FAST score and its two neighbours' (an offset in
+//! (−½, ½)), and reported at level 0 through the pixel-centre map of the pyramid,
+//! `(x + 0.5)·W₀/W_l − 0.5` ([`LevelMap`]), not ORB-SLAM2's `x·s^l`, which lies up to 1.8 px off
+//! at level 7. Orientation and descriptor are computed at the corner's pixel. On the Oxford
+//! pairs the two together raised the matching score from 0.321 to 0.335 (BENCHMARKS.md).
+//!
+//! Output order: by level, then (response ↓, y, x). Integer arithmetic except the sub-pixel
+//! offsets, level map, per-keypoint angle, rotation and costmap weights (`f32`, libm): the
 //! result is bit-identical on every target.
 //!
 //! **Capacity**: [`Features<N>`] holds at most `N` features (`Config::max_features ≤ N`, checked);
@@ -53,7 +61,7 @@ pub mod orientation;
 
 use crate::costmap::{quality, CostmapView};
 use crate::image::ImageView;
-use crate::pyramid::{Pyramid, MAX_LEVELS};
+use crate::pyramid::{LevelMap, Pyramid, MAX_LEVELS};
 use crate::VECTOR_UNITS;
 
 /// A 256-bit binary descriptor (bit `i` of the pattern in bit `i % 8` of byte `i / 8`).
@@ -365,6 +373,8 @@ struct Candidate {
     y: u16,
     response: f32,
     selected: bool,
+    /// The FAST score (the sub-pixel refinement's centre value; `response` may be scaled).
+    score: u8,
 }
 
 /// (selected first,) response ↓, then y, x: a total order (positions are unique per level).
@@ -403,6 +413,7 @@ impl<const PIXELS: usize, const WIDTH: usize, const CANDS: usize> OrbScratch<PIX
             y: 0,
             response: 0.0,
             selected: false,
+            score: 0,
         };
         Self {
             blurred: [0; PIXELS],
@@ -541,11 +552,11 @@ pub fn extract_into<
             carry = budget;
             continue;
         };
-        let s = scales.scale(l);
+        let map = pyramid.level_map(l);
         let n = detect_level(
             &img,
             &grid,
-            s,
+            map,
             costmap,
             cfg,
             budget,
@@ -569,9 +580,11 @@ pub fn extract_into<
             let (x, y) = (usize::from(c.x), usize::from(c.y));
             let angle = orientation::ic_angle_deg(&img, x, y);
             let desc = brief::describe_steered(&scratch.blurred[..lw * lh], lw, x, y, angle);
+            let (dx, dy) = subpixel_offset(&img, x, y, c.score);
+            let (bx, by) = map.to_base(f32::from(c.x) + dx, f32::from(c.y) + dy);
             let kp = Keypoint {
-                x: f32::from(c.x) * s,
-                y: f32::from(c.y) * s,
+                x: bx,
+                y: by,
                 level: l as u8,
                 angle_deg: angle,
                 response: c.response,
@@ -585,13 +598,32 @@ pub fn extract_into<
     Ok(stats)
 }
 
+/// Sub-pixel offset of the corner at (`x`, `y`) of `img` whose FAST score is `score`, per axis
+/// the vertex of the parabola through the scores of the corner and its two neighbours on that
+/// axis. The corner survived non-maximum suppression, so it scores strictly more than both and
+/// each offset lies in (−½, ½). Integer scores and one `f32` division per axis: the same bits
+/// on every target. The caller keeps the corner at least [`EDGE_THRESHOLD`] px inside `img`.
+fn subpixel_offset(img: &ImageView<'_>, x: usize, y: usize, score: u8) -> (f32, f32) {
+    let b = i32::from(score);
+    let [l, r, u, d] = fast::cross_scores(img, x, y);
+    let vertex = |a: u8, c: u8| -> f32 {
+        let (a, c) = (i32::from(a), i32::from(c));
+        let den = a - 2 * b + c;
+        if den >= 0 {
+            return 0.0;
+        }
+        (0.5 * (a - c) as f32 / den as f32).clamp(-0.5, 0.5)
+    };
+    (vertex(l, r), vertex(u, d))
+}
+
 /// Detects and selects the corners of one level; leaves the kept ones in `scratch.pool[..n]`
 /// ordered by (response ↓, y, x) and returns `n ≤ budget`.
 #[allow(clippy::too_many_arguments)]
 fn detect_level<const P: usize, const W: usize, const C: usize>(
     img: &ImageView<'_>,
     grid: &Grid,
-    scale: f32,
+    map: LevelMap,
     costmap: Option<&CostmapView<'_>>,
     cfg: &Config,
     budget: usize,
@@ -604,14 +636,17 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
     if budget == 0 {
         return 0;
     }
-    // Cell weights: q of the mean cost over the cell's level-0 rectangle.
+    // Cell weights: q of the mean cost over the cell's level-0 rectangle (pixel edges map by
+    // the ratio of the level sizes).
+    let (rx, ry) = map.ratios();
     let weight = |i: usize, j: usize| -> f32 {
         match costmap {
             None => 1.0,
             Some(cm) => {
                 let (x0, y0, x1, y1) = grid.cell(i, j);
-                let to0 = |v: usize| crate::math::round_to_i32(v as f32 * scale).max(0) as usize;
-                quality(cm.mean_in_rect(to0(x0), to0(y0), to0(x1), to0(y1)))
+                let to0 =
+                    |v: usize, r: f32| crate::math::round_to_i32(v as f32 * r).max(0) as usize;
+                quality(cm.mean_in_rect(to0(x0, rx), to0(y0, ry), to0(x1, rx), to0(y1, ry)))
             }
         }
     };
@@ -696,7 +731,7 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
                 found,
                 n_cell,
                 cfg.reserve_per_selected,
-                scale,
+                map,
                 costmap,
                 s,
                 ls,
@@ -721,7 +756,7 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
                     found,
                     n_cell,
                     cfg.reserve_per_selected,
-                    scale,
+                    map,
                     costmap,
                     scratch,
                     ls,
@@ -788,7 +823,7 @@ fn pool_cell<const P: usize, const W: usize, const C: usize>(
     found: usize,
     n_cell: usize,
     reserve: usize,
-    scale: f32,
+    map: LevelMap,
     costmap: Option<&CostmapView<'_>>,
     scratch: &mut OrbScratch<P, W, C>,
     ls: &mut LevelStats,
@@ -804,7 +839,8 @@ fn pool_cell<const P: usize, const W: usize, const C: usize>(
     if let Some(cm) = costmap {
         for c in cell.iter_mut() {
             with_contrast(img, c);
-            let q = quality(cm.sample(f32::from(c.x) * scale, f32::from(c.y) * scale));
+            let (x0, y0) = map.to_base(f32::from(c.x), f32::from(c.y));
+            let q = quality(cm.sample(x0, y0));
             c.response *= q;
         }
     } else if VECTOR_UNITS && keep > 0 && keep < found {
@@ -1062,6 +1098,7 @@ fn nms_push(
         y: y as u16,
         response: f32::from(v),
         selected: false,
+        score: v,
     };
     *n += 1;
 }

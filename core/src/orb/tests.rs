@@ -58,11 +58,12 @@ fn textured_image_fills_the_budget_deterministically() {
     for k in f1.keypoints() {
         assert!(k.level >= last);
         last = k.level;
-        let s = crate::pyramid::scale_factor(k.level as usize, 1.2);
-        let (lx, ly) = (k.x / s, k.y / s);
+        // Back to the level through the pixel-centre map; the sub-pixel offset is below ½.
         let lw = crate::pyramid::level_dim(W, k.level as usize, 1.2) as f32;
         let lh = crate::pyramid::level_dim(H, k.level as usize, 1.2) as f32;
-        let e = EDGE_THRESHOLD as f32 - 0.01;
+        let lx = (k.x + 0.5) * lw / W as f32 - 0.5;
+        let ly = (k.y + 0.5) * lh / H as f32 - 0.5;
+        let e = EDGE_THRESHOLD as f32 - 0.51;
         assert!(lx >= e && ly >= e && lx < lw - e && ly < lh - e, "{k:?}");
         assert!((0.0..360.0).contains(&k.angle_deg));
         assert!(k.response >= 1.0);
@@ -332,4 +333,75 @@ fn weighted_cell_budgets_fill_the_budget_deterministically() {
     bad = Config::new(10);
     bad.reserve_per_selected = MAX_RESERVE_PER_SELECTED + 1;
     assert!(bad.validate().is_err());
+}
+
+/// An anti-aliased bright square whose top-left corner sits at `(x0, y0)`, on 96×96.
+fn square_at(x0: f32, y0: f32) -> Vec<u8> {
+    let cover = |i: usize, lo: f32| -> f32 { ((i as f32 + 0.5) - lo).clamp(0.0, 1.0) };
+    (0..96 * 96)
+        .map(|k| {
+            let (x, y) = (k % 96, k / 96);
+            let a = cover(x, x0) * cover(y, y0) * (1.0 - cover(x, x0 + 30.0));
+            let a = a * (1.0 - cover(y, y0 + 30.0));
+            (40.0 + 160.0 * a + 0.5) as u8
+        })
+        .collect()
+}
+
+/// The sub-pixel offset follows a corner that moves by fractions of a pixel, where the pixel
+/// of the best FAST score cannot (it errs by up to ½ px): the refined column moves with the
+/// corner, monotonically, within ¼ px of its shift, and by exactly one pixel when the image
+/// does; the row stays.
+#[test]
+fn subpixel_offset_follows_a_moving_corner() {
+    let refined = |f: f32| -> (f32, f32) {
+        let px = square_at(40.0 + f, 30.3);
+        let img = ImageView::packed(&px, 96, 96).unwrap();
+        let mut best = (0u8, 0usize, 0usize);
+        for y in 25..40 {
+            for x in 35..50 {
+                let s = fast::score_at(&img, x, y);
+                if s > best.0 {
+                    best = (s, x, y);
+                }
+            }
+        }
+        let (dx, dy) = subpixel_offset(&img, best.1, best.2, best.0);
+        assert!(dx.abs() <= 0.5 && dy.abs() <= 0.5);
+        (best.1 as f32 + dx, best.2 as f32 + dy)
+    };
+    let r0 = refined(0.0);
+    let mut last = r0.0;
+    for k in 1..=8 {
+        let f = k as f32 / 8.0;
+        let r = refined(f);
+        assert!(r.0 >= last, "{f}: {r:?}");
+        assert!((r.0 - r0.0 - f).abs() < 0.25, "{f}: {r:?} from {r0:?}");
+        assert!((r.1 - r0.1).abs() < 0.25, "{f}: {r:?} from {r0:?}");
+        last = r.0;
+    }
+    assert_eq!(last - r0.0, 1.0);
+}
+
+/// [`fast::score_at`] is the score the row kernels give at any threshold a pixel passes, and
+/// [`fast::cross_scores`] gives it at the four neighbours.
+#[test]
+fn score_at_is_the_row_score() {
+    let px = pattern(W, H, 77);
+    let img = ImageView::packed(&px, W, H).unwrap();
+    let mut row = vec![0u8; W];
+    let mut corners = 0;
+    for y in 3..H - 3 {
+        fast::score_row(&img, y, 3, W - 3, 1, &mut row);
+        for x in 3..W - 3 {
+            assert_eq!(fast::score_at(&img, x, y), row[x - 3], "({x}, {y})");
+            if (4..W - 4).contains(&x) && (4..H - 4).contains(&y) {
+                let at = |x, y| fast::score_at(&img, x, y);
+                let cross = [at(x - 1, y), at(x + 1, y), at(x, y - 1), at(x, y + 1)];
+                assert_eq!(fast::cross_scores(&img, x, y), cross, "({x}, {y})");
+            }
+            corners += usize::from(row[x - 3] > 0);
+        }
+    }
+    assert!(corners > 1000, "{corners}");
 }

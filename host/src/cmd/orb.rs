@@ -44,6 +44,7 @@ pub struct Args {
     #[arg(long)]
     pub costmap: Option<PathBuf>,
     /// Write the features as CSV: x,y,level,angle_deg,response,descriptor (64 hex digits).
+    /// x, y are level-0 pixels (pixel centres at integers), refined to sub-pixel precision.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Write a PNG of the image with the keypoints drawn (colour = level).
