@@ -741,15 +741,32 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
         },
     );
     if defer && selected < budget {
+        // Row of cells by row of cells: the retried cells' scores come from one band over the
+        // columns from the first to the last retried cell (each pixel's score is its own, so
+        // the corners are the ones `detect_cell` finds; on graf at level 0, 75 of 280 cells).
+        let deferred = scratch.deferred;
+        let is_deferred = |k: usize| deferred[k / 64] & (1 << (k % 64)) != 0;
         for j in 0..grid.rows {
-            for i in 0..grid.cols {
-                let k = j * grid.cols + i;
-                if scratch.deferred[k / 64] & (1 << (k % 64)) == 0 {
-                    continue;
-                }
+            let row = j * grid.cols..(j + 1) * grid.cols;
+            let (Some(first), Some(last)) = (
+                row.clone().find(|&k| is_deferred(k)),
+                row.clone().rev().find(|&k| is_deferred(k)),
+            ) else {
+                continue;
+            };
+            let (fx0, by0, _, by1) = grid.cell(first - row.start, j);
+            let (_, _, lx1, _) = grid.cell(last - row.start, j);
+            let t = cfg.fast_min_threshold;
+            let band = by1 > by0 && fill_band(img, (fx0 - 1, lx1 + 1), by0, by1, t, scratch);
+            for k in (first..=last).filter(|&k| is_deferred(k)) {
+                let i = k - row.start;
                 ls.fallback_cells += 1;
                 let rect = grid.cell(i, j);
-                let found = detect_cell(img, rect, cfg.fast_min_threshold, scratch);
+                let found = if band {
+                    detect_cell_in_band(img, rect, by0 - 1, scratch)
+                } else {
+                    detect_cell(img, rect, t, scratch)
+                };
                 let n_cell = n_cell_of(i, j, 1.0, true);
                 pool_cell(
                     img,
@@ -797,7 +814,8 @@ fn first_threshold_cells<const P: usize, const W: usize, const C: usize>(
 ) {
     for j in 0..grid.rows {
         let (_, by0, _, by1) = grid.cell(0, j);
-        let band = by1 > by0 && fill_band(img, grid, by0, by1, t, scratch);
+        let span = (EDGE_THRESHOLD - 1, grid.x_end + 1);
+        let band = by1 > by0 && fill_band(img, span, by0, by1, t, scratch);
         for i in 0..grid.cols {
             let rect = grid.cell(i, j);
             let (x0, y0, x1, y1) = rect;
@@ -924,20 +942,20 @@ fn detect_cell<const P: usize, const W: usize, const C: usize>(
 }
 
 /// Scores at threshold `t` of level rows `y0 − 1..=y1` (a row of cells and its ring) over the
-/// columns `EDGE_THRESHOLD − 1..=x_end` into the band: `scratch.blurred`, free until the level
+/// columns `bx0..bx1` (all cells and their ring: `EDGE_THRESHOLD − 1..=x_end`) into the band: `scratch.blurred`, free until the level
 /// is blurred, with the level's stride (band row `r` holds level row `y0 − 1 + r`, indexed by
 /// level column; at most `height − 36` rows, so it always fits). `false` if it does not.
 fn fill_band<const P: usize, const W: usize, const C: usize>(
     img: &ImageView<'_>,
-    grid: &Grid,
+    (bx0, bx1): (usize, usize),
     y0: usize,
     y1: usize,
     t: u8,
     scratch: &mut OrbScratch<P, W, C>,
 ) -> bool {
-    let (bx0, bx1, w) = (EDGE_THRESHOLD - 1, grid.x_end + 1, img.width());
+    let w = img.width();
     let rows = y1 - y0 + 2;
-    if rows.saturating_mul(w) > P || bx1 > w || t == 0 {
+    if rows.saturating_mul(w) > P || bx1 > w || bx0 < fast::FAST_RADIUS || t == 0 {
         return false;
     }
     for (r, row) in scratch.blurred[..rows * w].chunks_exact_mut(w).enumerate() {
