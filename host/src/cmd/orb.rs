@@ -28,6 +28,8 @@ pub struct Args {
     pub cell_px: usize,
     /// How a level's budget is shared among its cells: equal, corners (∝ corners found),
     /// sqrt-corners (∝ √corners) or mass (∝ sum of FAST scores); each cell gets at least 1.
+    /// For matching across views, `--cell-budget mass --share-scale 2` or `--cell-px 8` score
+    /// above OpenCV's ORB on the Oxford pairs (BENCHMARKS.md); tracking uses the default.
     #[arg(long, value_enum, default_value_t = CellBudgetArg::Equal)]
     pub cell_budget: CellBudgetArg,
     /// Reserve corners a cell keeps per selected one (refill levels whose cells ran dry).
