@@ -3,10 +3,10 @@
 //! The whole clean test split (streets 0, 2, 4 and rooms 1, 3, 5), first [`KITTI_SPLIT_FRAMES`]
 //! frames of each rendered at KITTI resolution with the Kitti preset: no failure and
 //! translational RPE ≤ 1 % on every sequence (10 m pairs on the streets, 1 m in the rooms).
-//! Clean test sequence 0 (a car on a street, first 150 frames ≈ 100 m) rendered at QVGA with the
-//! Qvga preset (400 features, 4 window keyframes, 720 map points: what fits the MCU): no failure
-//! and RPE ≤ 2.5 % (a regression bound: QVGA's 228 px focal length and the small map cost
-//! accuracy). Challenging test
+//! Clean test streets 0, 2 and 4 (a car on a street, first 150 frames ≈ 100 m each) rendered at
+//! QVGA with the Qvga preset (400 features, 4 window keyframes, 720 map points: what fits the
+//! MCU): no failure, and regression bounds on the mean RPE and on each (QVGA's 228 px focal
+//! length and the small map cost accuracy). Challenging test
 //! sequence 0 (first 100 frames): the baseline's failures, MDBF and RPE are printed (the figures
 //! the introspective mode must beat) and must be finite and repeat bit-for-bit.
 //!
@@ -100,17 +100,35 @@ fn clean_test_split_at_kitti_resolution_within_1_percent() {
     }
 }
 
+/// Regression bounds on the Qvga preset's translational RPE over the first 150 frames of clean
+/// test streets 0, 2 and 4 (10 m pairs), %: on their mean, and on each. Measured 2026-12-18
+/// with sub-pixel keypoints: 2.52, 2.15, 2.95 (mean 2.54); before them 2.50, 2.87, 3.56 (mean
+/// 2.97), which these bounds reject. One street alone moves by ±20 % with any change to the
+/// features, so the mean carries the tight bound.
+const QVGA_STREETS_MEAN_RPE_BOUND_PCT: f64 = 2.8;
+const QVGA_STREET_RPE_BOUND_PCT: f64 = 3.3;
+
 #[test]
-fn clean_street_at_qvga_within_its_bound() {
-    let dir = rendered(Suite::Clean, 0, 150, Resolution::Qvga);
-    let q = run(&dir, "qvga", "clean-qvga");
-    assert_eq!(q.failures, 0);
-    let mq = q.metrics.as_ref().unwrap();
-    assert_eq!(mq.delta, 10.0);
+fn clean_streets_at_qvga_within_their_bounds() {
+    let mut sum = 0.0;
+    for index in [0, 2, 4] {
+        let dir = rendered(Suite::Clean, index, 150, Resolution::Qvga);
+        let q = run(&dir, "qvga", &format!("clean-qvga-{index}"));
+        assert_eq!(q.failures, 0, "street {index}");
+        let mq = q.metrics.as_ref().unwrap();
+        assert_eq!(mq.delta, 10.0);
+        eprintln!("clean street {index}, qvga: RPE {:.3} %", mq.rpe_trans_pct);
+        assert!(
+            mq.rpe_trans_pct <= QVGA_STREET_RPE_BOUND_PCT,
+            "street {index}: Qvga RPE {:.3} %",
+            mq.rpe_trans_pct
+        );
+        sum += mq.rpe_trans_pct;
+    }
+    let mean = sum / 3.0;
     assert!(
-        mq.rpe_trans_pct <= 2.5,
-        "Qvga RPE {:.3} %",
-        mq.rpe_trans_pct
+        mean <= QVGA_STREETS_MEAN_RPE_BOUND_PCT,
+        "mean Qvga RPE {mean:.3} % over streets 0, 2, 4"
     );
 }
 
