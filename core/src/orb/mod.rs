@@ -741,45 +741,48 @@ fn detect_level<const P: usize, const W: usize, const C: usize>(
         },
     );
     if defer && selected < budget {
-        // Row of cells by row of cells: the retried cells' scores come from one band over the
-        // columns from the first to the last retried cell (each pixel's score is its own, so
-        // the corners are the ones `detect_cell` finds; on graf at level 0, 75 of 280 cells).
+        // Run by run of adjacent retried cells in a row of cells: one band over each run's
+        // columns (each pixel's score is its own, so the corners are the ones `detect_cell`
+        // finds, with fewer and longer rows; on graf at level 0, 75 of 280 cells).
         let deferred = scratch.deferred;
         let is_deferred = |k: usize| deferred[k / 64] & (1 << (k % 64)) != 0;
+        let t = cfg.fast_min_threshold;
         for j in 0..grid.rows {
-            let row = j * grid.cols..(j + 1) * grid.cols;
-            let (Some(first), Some(last)) = (
-                row.clone().find(|&k| is_deferred(k)),
-                row.clone().rev().find(|&k| is_deferred(k)),
-            ) else {
-                continue;
-            };
-            let (fx0, by0, _, by1) = grid.cell(first - row.start, j);
-            let (_, _, lx1, _) = grid.cell(last - row.start, j);
-            let t = cfg.fast_min_threshold;
-            let band = by1 > by0 && fill_band(img, (fx0 - 1, lx1 + 1), by0, by1, t, scratch);
-            for k in (first..=last).filter(|&k| is_deferred(k)) {
-                let i = k - row.start;
-                ls.fallback_cells += 1;
-                let rect = grid.cell(i, j);
-                let found = if band {
-                    detect_cell_in_band(img, rect, by0 - 1, scratch)
-                } else {
-                    detect_cell(img, rect, t, scratch)
-                };
-                let n_cell = n_cell_of(i, j, 1.0, true);
-                pool_cell(
-                    img,
-                    found,
-                    n_cell,
-                    cfg.reserve_per_selected,
-                    map,
-                    costmap,
-                    scratch,
-                    ls,
-                    &mut pooled,
-                    dropped,
-                );
+            let mut i = 0;
+            while i < grid.cols {
+                if !is_deferred(j * grid.cols + i) {
+                    i += 1;
+                    continue;
+                }
+                let first = i;
+                while i < grid.cols && is_deferred(j * grid.cols + i) {
+                    i += 1;
+                }
+                let (fx0, by0, _, by1) = grid.cell(first, j);
+                let (_, _, lx1, _) = grid.cell(i - 1, j);
+                let band = by1 > by0 && fill_band(img, (fx0 - 1, lx1 + 1), by0, by1, t, scratch);
+                for ci in first..i {
+                    ls.fallback_cells += 1;
+                    let rect = grid.cell(ci, j);
+                    let found = if band {
+                        detect_cell_in_band(img, rect, by0 - 1, scratch)
+                    } else {
+                        detect_cell(img, rect, t, scratch)
+                    };
+                    let n_cell = n_cell_of(ci, j, 1.0, true);
+                    pool_cell(
+                        img,
+                        found,
+                        n_cell,
+                        cfg.reserve_per_selected,
+                        map,
+                        costmap,
+                        scratch,
+                        ls,
+                        &mut pooled,
+                        dropped,
+                    );
+                }
             }
         }
     } else if defer {

@@ -405,3 +405,38 @@ fn score_at_is_the_row_score() {
     }
     assert!(corners > 1000, "{corners}");
 }
+
+/// The low-threshold retries score runs of adjacent cells in one band: each cell's corners
+/// (positions, scores, order) are the ones `detect_cell` finds alone, whatever the band holds
+/// outside the run and its one-pixel ring (filled with 255 here, where a stale first-pass score
+/// would sit).
+#[test]
+fn retry_bands_find_what_single_cells_find() {
+    let px = pattern(W, H, 5);
+    let img = ImageView::packed(&px, W, H).unwrap();
+    let grid = Grid::new(W, H, CELL_PX).unwrap();
+    let mut s = Box::new(Scratch::new());
+    let (cols, mut cells, mut corners) = (grid.cols, 0, 0);
+    for j in 0..grid.rows {
+        for (a, b) in [(0, cols), (1, 3), (2, 3), (cols - 2, cols)] {
+            let (fx0, by0, _, by1) = grid.cell(a, j);
+            let (_, _, lx1, _) = grid.cell(b - 1, j);
+            s.blurred.fill(255);
+            assert!(fill_band(&img, (fx0 - 1, lx1 + 1), by0, by1, 7, &mut s));
+            for i in a..b {
+                let rect = grid.cell(i, j);
+                let n = detect_cell_in_band(&img, rect, by0 - 1, &mut s);
+                let band: Vec<_> = s.cell[..n].iter().map(|c| (c.x, c.y, c.score)).collect();
+                let m = detect_cell(&img, rect, 7, &mut s);
+                let alone: Vec<_> = s.cell[..m].iter().map(|c| (c.x, c.y, c.score)).collect();
+                assert_eq!(band, alone, "cell ({i}, {j}) in run {a}..{b}");
+                cells += 1;
+                corners += n;
+            }
+        }
+    }
+    assert!(
+        cells > 50 && corners > 1000,
+        "{cells} cells, {corners} corners"
+    );
+}
