@@ -394,16 +394,6 @@ impl<const BYTES: usize> Pyramid<BYTES> {
         }
     }
 
-    /// Level-0 coordinates of the point (`x`, `y`) of level `l` ([`LevelMap::to_base`]).
-    pub fn to_base(&self, l: usize, x: f32, y: f32) -> (f32, f32) {
-        self.level_map(l).to_base(x, y)
-    }
-
-    /// Level-`l` coordinates of the level-0 point (`x`, `y`) ([`LevelMap::to_level`]).
-    pub fn to_level(&self, l: usize, x: f32, y: f32) -> (f32, f32) {
-        self.level_map(l).to_level(x, y)
-    }
-
     /// Feeds every built level to a digest.
     pub fn digest_into(&self, d: &mut crate::digest::Digest) {
         d.u32(self.built as u32);
@@ -563,7 +553,7 @@ mod tests {
     use super::*;
 
     /// A bright Gaussian blob's intensity centroid, found at every level and mapped back by
-    /// [`Pyramid::to_base`], lands where it was drawn at level 0; the ORB-SLAM2 mapping
+    /// [`LevelMap::to_base`], lands where it was drawn at level 0; the ORB-SLAM2 mapping
     /// `x·s^l` misses it by `0.5·(s^l − 1)` px.
     #[test]
     fn level_map_puts_level_pixels_where_they_came_from() {
@@ -592,12 +582,13 @@ mod tests {
                 }
             }
             let (lx, ly) = ((sx / sw) as f32, (sy / sw) as f32);
-            let (bx, by) = pyr.to_base(l, lx, ly);
+            let map = pyr.level_map(l);
+            let (bx, by) = map.to_base(lx, ly);
             assert!(
                 (bx - cx).abs() < 0.06 && (by - cy).abs() < 0.06,
                 "level {l}: ({bx}, {by})"
             );
-            let (ix, iy) = pyr.to_level(l, bx, by);
+            let (ix, iy) = map.to_level(bx, by);
             assert!(
                 (ix - lx).abs() < 1e-3 && (iy - ly).abs() < 1e-3,
                 "level {l}"
@@ -609,7 +600,7 @@ mod tests {
             }
         }
         assert_eq!(pyr.level_map(0), LevelMap::IDENTITY);
-        assert_eq!(pyr.to_base(0, 10.3, 4.7), (10.3, 4.7));
+        assert_eq!(pyr.level_map(0).to_base(10.3, 4.7), (10.3, 4.7));
         assert_eq!(pyr.level_map(8), LevelMap::IDENTITY);
         let (rx, ry) = pyr.level_map(3).ratios();
         let l3 = pyr.level(3).unwrap();

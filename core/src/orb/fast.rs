@@ -369,9 +369,8 @@ fn run4(b0: bool, b1: bool, b2: bool, b3: bool, b4: bool, b5: bool, b6: bool, b7
 }
 
 /// FAST score of the pixel (`x`, `y`) whatever the threshold (0 where no 9-arc differs from the
-/// centre by more than 1): the value [`score_row`] gives it at any `t` it passes. The sub-pixel
-/// refinement of a kept corner reads it at the corner's four neighbours. Same precondition as
-/// [`score_row`].
+/// centre by more than 1): the value [`score_row`] gives it at any `t` it passes, and the
+/// definition [`cross_scores`] is tested against. Same precondition as [`score_row`].
 pub fn score_at(img: &ImageView<'_>, x: usize, y: usize) -> u8 {
     let c = i16::from(img.get(x, y));
     let d: [i16; 16] = core::array::from_fn(|k| {

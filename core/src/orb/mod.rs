@@ -945,9 +945,10 @@ fn detect_cell<const P: usize, const W: usize, const C: usize>(
 }
 
 /// Scores at threshold `t` of level rows `y0 − 1..=y1` (a row of cells and its ring) over the
-/// columns `bx0..bx1` (all cells and their ring: `EDGE_THRESHOLD − 1..=x_end`) into the band: `scratch.blurred`, free until the level
-/// is blurred, with the level's stride (band row `r` holds level row `y0 − 1 + r`, indexed by
-/// level column; at most `height − 36` rows, so it always fits). `false` if it does not.
+/// columns `bx0..bx1` (for all cells and their ring, `EDGE_THRESHOLD − 1..=x_end`) into the
+/// band: `scratch.blurred`, free until the level is blurred, with the level's stride (band row
+/// `r` holds level row `y0 − 1 + r`, indexed by level column; at most `height − 36` rows, so it
+/// always fits). `false` if it does not.
 fn fill_band<const P: usize, const W: usize, const C: usize>(
     img: &ImageView<'_>,
     (bx0, bx1): (usize, usize),
