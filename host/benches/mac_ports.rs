@@ -2,8 +2,10 @@
 //! `vpmaddwd` (the int8 kernels' 16 multiply-accumulates: 8 lanes × an `i16` pair), `vpmuludq`
 //! (their requantisation) and `vfmadd231ps` (tract's f32 kernels: 8 multiply-accumulates), each
 //! as twelve independent chains so latency does not limit it, and `vpmaddwd` + `vpmuludq`
-//! interleaved (whether they share an execution port). Prints nanoseconds per instruction and
-//! multiply-accumulates per nanosecond; no criterion (a few seconds).
+//! interleaved (whether they share an execution port); then `vpmaddwd` and FMAs mixed in one
+//! loop, as a hybrid kernel (some outputs in `i16` pairs, the others in exact `f32`) would
+//! issue them. Prints nanoseconds per instruction and multiply-accumulates per nanosecond; no
+//! criterion (a few seconds).
 //! Run: `cargo bench -p ivslam-host --bench mac_ports`.
 
 #[cfg(all(
@@ -71,6 +73,37 @@ fn main() {
         }
         black_box(a);
     });
+    /// `NI` chains of `vpmaddwd` (with `ACC`, each product added into its chain by `vpaddd`, as
+    /// the kernels accumulate) and `NF` chains of `vfmadd231ps`, one step of each per round;
+    /// multiply-accumulates per ns, best of five.
+    fn mix<const NI: usize, const NF: usize, const ACC: bool>(b: m256i, g: m256) -> f64 {
+        let rounds = ROUNDS * CHAINS / NI.max(NF);
+        let ns = (0..5)
+            .map(|_| {
+                let t = Instant::now();
+                let mut a = [set_splat_i32_m256i(1); NI];
+                let mut f = [set_splat_m256(1.0); NF];
+                for _ in 0..rounds {
+                    for v in a.iter_mut() {
+                        let p = mul_i16_horizontal_add_m256i(*v, b);
+                        *v = if ACC { add_i32_m256i(*v, p) } else { p };
+                    }
+                    for v in f.iter_mut() {
+                        *v = fused_mul_add_m256(*v, g, g);
+                    }
+                }
+                black_box((a, f));
+                t.elapsed().as_secs_f64() * 1e9
+            })
+            .fold(f64::INFINITY, f64::min);
+        (rounds * (16 * NI + 8 * NF)) as f64 / ns
+    }
+    let peak_i = mix::<6, 0, false>(b, g);
+    let kern_i = mix::<6, 0, true>(b, g);
+    let co = mix::<6, 6, false>(b, g);
+    let hy11 = mix::<6, 6, true>(b, g);
+    let hy32 = mix::<6, 4, true>(b, g);
+    let hy61 = mix::<6, 1, true>(b, g);
     println!("ns per instruction, {CHAINS} independent chains, best of 5:");
     println!(
         "  vpmaddwd             {madd:.3}   ({:.1} int16 MACs/ns)",
@@ -85,6 +118,17 @@ fn main() {
     println!(
         "peak MAC rate int8 (vpmaddwd) / f32 (FMA): {:.2}",
         (16.0 / madd) / (8.0 / fma)
+    );
+    println!("mixed, multiply-accumulates per ns (six chains each):");
+    println!("  vpmaddwd alone                               {peak_i:.1}");
+    println!("  vpmaddwd + vpaddd (the kernels' step)        {kern_i:.1}");
+    println!("  vpmaddwd : FMA 1:1, no accumulate            {co:.1}   (co-issue on two ports)");
+    println!("  vpmaddwd + vpaddd : FMA 1:1 (a hybrid tile)  {hy11:.1}");
+    println!("  vpmaddwd + vpaddd : FMA 6:4                  {hy32:.1}");
+    println!("  vpmaddwd + vpaddd : FMA 6:1                  {hy61:.1}");
+    println!(
+        "hybrid gain over the int8 step: {:.2}x at best",
+        hy11.max(hy32).max(hy61) / kern_i
     );
 }
 
