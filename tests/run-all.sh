@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Runs every check of the project, from a fresh machine:
 #   formatting, clippy (warnings denied), all tests (incl. cross-architecture digests under QEMU),
-#   the core built for thumbv7em-none-eabihf and aarch64-unknown-none, and the Cortex-M7
-#   firmware under QEMU against its golden output.
+#   the core built for thumbv7em-none-eabihf and aarch64-unknown-none, the Cortex-M7
+#   firmware under QEMU against its golden output, and coverage-guided fuzzing of the model and
+#   image parsers (fuzz/run.sh).
 # It installs what a fresh machine lacks: the Rust targets (rustup) and, when run as root on
 # Debian, QEMU and the AArch64 cross linker (apt). Otherwise it says what to install.
 # Usage: bash tests/run-all.sh        (from anywhere; IVSLAM_DATA overrides ../shared/data)
@@ -17,11 +18,12 @@ rustup show active-toolchain >/dev/null   # installs the pinned toolchain of rus
 rustup component add rustfmt clippy >/dev/null
 rustup target add thumbv7em-none-eabihf aarch64-unknown-none aarch64-unknown-linux-gnu >/dev/null
 
-step "system packages (QEMU, AArch64 cross linker)"
+step "system packages (QEMU, AArch64 cross linker, C++ for libFuzzer)"
 need=()
 command -v qemu-system-arm >/dev/null || need+=(qemu-system-arm)
 command -v qemu-aarch64 >/dev/null || need+=(qemu-user)
 command -v aarch64-linux-gnu-gcc >/dev/null || need+=(gcc-aarch64-linux-gnu libc6-dev-arm64-cross)
+command -v c++ >/dev/null || need+=(g++)   # libFuzzer, for the fuzz step
 if [ ${#need[@]} -gt 0 ]; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
         echo "installing: ${need[*]}"
@@ -38,10 +40,12 @@ fi
 step "cargo fmt --check"
 cargo fmt --all -- --check
 cargo fmt --manifest-path firmware-sim/Cargo.toml -- --check
+cargo fmt --manifest-path fuzz/Cargo.toml -- --check
 
 step "cargo clippy -D warnings"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 (cd firmware-sim && cargo clippy --release --locked -- -D warnings)
+(cd fuzz && cargo clippy --locked -- -D warnings)
 
 step "cargo doc -D warnings (no broken links in the API docs)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
@@ -54,6 +58,11 @@ step "firmware under QEMU (Cortex-M7, mps2-an500) against its golden output"
 # The cross-architecture tests build the firmware (machine paths remapped, so its section sizes
 # do not depend on where this checkout lives), run it in QEMU and compare with tests/golden/.
 cargo test --locked -p ivslam-tests --test cross_arch -- --nocapture
+
+step "fuzz the model and image parsers (libFuzzer, 60 s + 20 s; fails on any crash)"
+# Also replays the committed seeds, so a format change that breaks them fails here too.
+bash fuzz/run.sh 60 model_blob
+bash fuzz/run.sh 20 pgm
 
 step "cargo test --workspace"
 cargo test --workspace --locked

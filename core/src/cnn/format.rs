@@ -12,7 +12,9 @@
 //! ```
 //!
 //! No `usize` is on the wire. [`Model::parse`](super::Model::parse) never panics, whatever the
-//! bytes (a proptest fuzzes random and mutated blobs in `cargo test`).
+//! bytes: a proptest fuzzes random and mutated blobs in `cargo test`, and the libFuzzer target
+//! `fuzz/fuzz_targets/model_blob.rs` (`bash fuzz/run.sh SECONDS`) fuzzes it with coverage
+//! guidance, running every model it accepts with both kernel sets.
 
 use super::ops::{AddQuant, Channels, Layer, OutQuant};
 use super::quant::Multiplier;

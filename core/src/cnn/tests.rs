@@ -1226,3 +1226,64 @@ fn golden_bytes() {
     assert_eq!(m.output_shape(), Shape::new(2, 150, 1));
     assert_eq!(m.arena_bytes(), 300);
 }
+
+/// The fuzz target's committed seeds (`fuzz/seeds/model_blob`: a mode byte, two geometry bytes,
+/// then a blob) are this module's small networks as they encode today, so the fuzzer starts
+/// from valid models of the current format version (`IVSLAM_BLESS=1` rewrites them). Each one
+/// parses and runs with equal outputs from both kernel sets, which is what the target checks.
+#[test]
+fn fuzz_seeds_are_current() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds/model_blob");
+    // Mode 0: the blob as is; 1: resealed; 2, 3: the geometry bytes written over its size
+    // (here the size it has), then as is or resealed.
+    let nets = [
+        (0u64, 16u16, 16u16, 0u8),
+        (1, 16, 16, 1),
+        (2, 24, 40, 2),
+        (3, 8, 8, 3),
+    ];
+    let seeds: Vec<(std::string::String, Vec<u8>)> = nets
+        .iter()
+        .map(|&(seed, h, w, mode)| {
+            let blob = small_net(seed, h, w);
+            // The target's geometry bytes land on one-byte varints.
+            assert_eq!((blob[5], blob[6]), (h as u8, w as u8));
+            let m = Model::parse(&blob).unwrap();
+            let px = image(usize::from(w), usize::from(h), seed);
+            let a = run(
+                &blob,
+                &px,
+                usize::from(w),
+                usize::from(h),
+                Kernels::Reference,
+            );
+            assert_eq!(
+                a,
+                run(&blob, &px, usize::from(w), usize::from(h), Kernels::Fast)
+            );
+            assert!(m.arena_bytes() <= 1 << 20);
+            let mut bytes = vec![mode, h as u8, w as u8];
+            bytes.extend_from_slice(&blob);
+            (
+                std::format!("small_net-{seed}-{w}x{h}-mode{mode}.bin"),
+                bytes,
+            )
+        })
+        .collect();
+    if std::env::var("IVSLAM_BLESS").as_deref() == Ok("1") {
+        std::fs::create_dir_all(&dir).unwrap();
+        for (name, bytes) in &seeds {
+            std::fs::write(dir.join(name), bytes).unwrap();
+        }
+    }
+    for (name, bytes) in &seeds {
+        let path = dir.join(name);
+        let got = std::fs::read(&path)
+            .unwrap_or_else(|e| panic!("{}: {e} (IVSLAM_BLESS=1 creates it)", path.display()));
+        assert!(
+            got == *bytes,
+            "{} is stale; rerun with IVSLAM_BLESS=1",
+            path.display()
+        );
+    }
+}
