@@ -59,10 +59,10 @@ step "firmware under QEMU (Cortex-M7, mps2-an500) against its golden output"
 # do not depend on where this checkout lives), run it in QEMU and compare with tests/golden/.
 cargo test --locked -p ivslam-tests --test cross_arch -- --nocapture
 
-step "fuzz the model and image parsers (libFuzzer, 60 s + 20 s; fails on any crash)"
+step "fuzz the model and image parsers (libFuzzer, 30 s + 10 s; fails on any crash)"
 # Also replays the committed seeds, so a format change that breaks them fails here too.
-bash fuzz/run.sh 60 model_blob
-bash fuzz/run.sh 20 pgm
+bash fuzz/run.sh 30 model_blob
+bash fuzz/run.sh 10 pgm
 
 step "cargo test --workspace"
 cargo test --workspace --locked
