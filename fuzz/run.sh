@@ -5,9 +5,9 @@
 #   bash fuzz/run.sh [SECONDS] [TARGET] [-- LIBFUZZER_ARGS...]
 #
 # SECONDS (default 60) is per target; without TARGET every target in fuzz_targets/ runs in turn.
-# The committed seeds (fuzz/seeds/TARGET) are read,
-# never written: new inputs go to fuzz/target/corpus/TARGET, and an input that crashes is saved
-# as fuzz/target/artifacts/TARGET/crash-* (replay it: fuzz/target/.../release/TARGET FILE).
+# The committed seeds (fuzz/seeds/TARGET) are read, never written: new inputs go to
+# fuzz/target/corpus/TARGET, and an input that crashes is saved as
+# fuzz/target/artifacts/TARGET/crash-* (replay it: fuzz/target/.../release/TARGET FILE).
 # Exits non-zero when the fuzzer finds a crash.
 set -euo pipefail
 cd "$(dirname "$0")"

@@ -78,31 +78,27 @@ fn main() {
     /// multiply-accumulates per ns, best of five.
     fn mix<const NI: usize, const NF: usize, const ACC: bool>(b: m256i, g: m256) -> f64 {
         let rounds = ROUNDS * CHAINS / NI.max(NF);
-        let ns = (0..5)
-            .map(|_| {
-                let t = Instant::now();
-                let mut a = [set_splat_i32_m256i(1); NI];
-                let mut f = [set_splat_m256(1.0); NF];
-                for _ in 0..rounds {
-                    for v in a.iter_mut() {
-                        let p = mul_i16_horizontal_add_m256i(*v, b);
-                        *v = if ACC { add_i32_m256i(*v, p) } else { p };
-                    }
-                    for v in f.iter_mut() {
-                        *v = fused_mul_add_m256(*v, g, g);
-                    }
+        let ns_per_unit = time(|| {
+            let mut a = [set_splat_i32_m256i(1); NI];
+            let mut f = [set_splat_m256(1.0); NF];
+            for _ in 0..rounds {
+                for v in a.iter_mut() {
+                    let p = mul_i16_horizontal_add_m256i(*v, b);
+                    *v = if ACC { add_i32_m256i(*v, p) } else { p };
                 }
-                black_box((a, f));
-                t.elapsed().as_secs_f64() * 1e9
-            })
-            .fold(f64::INFINITY, f64::min);
-        (rounds * (16 * NI + 8 * NF)) as f64 / ns
+                for v in f.iter_mut() {
+                    *v = fused_mul_add_m256(*v, g, g);
+                }
+            }
+            black_box((a, f));
+        });
+        (rounds * (16 * NI + 8 * NF)) as f64 / (ns_per_unit * (CHAINS * ROUNDS) as f64)
     }
     let peak_i = mix::<6, 0, false>(b, g);
     let kern_i = mix::<6, 0, true>(b, g);
     let co = mix::<6, 6, false>(b, g);
     let hy11 = mix::<6, 6, true>(b, g);
-    let hy32 = mix::<6, 4, true>(b, g);
+    let hy64 = mix::<6, 4, true>(b, g);
     let hy61 = mix::<6, 1, true>(b, g);
     println!("ns per instruction, {CHAINS} independent chains, best of 5:");
     println!(
@@ -124,11 +120,11 @@ fn main() {
     println!("  vpmaddwd + vpaddd (the kernels' step)        {kern_i:.1}");
     println!("  vpmaddwd : FMA 1:1, no accumulate            {co:.1}   (co-issue on two ports)");
     println!("  vpmaddwd + vpaddd : FMA 1:1 (a hybrid tile)  {hy11:.1}");
-    println!("  vpmaddwd + vpaddd : FMA 6:4                  {hy32:.1}");
+    println!("  vpmaddwd + vpaddd : FMA 6:4                  {hy64:.1}");
     println!("  vpmaddwd + vpaddd : FMA 6:1                  {hy61:.1}");
     println!(
         "hybrid gain over the int8 step: {:.2}x at best",
-        hy11.max(hy32).max(hy61) / kern_i
+        hy11.max(hy64).max(hy61) / kern_i
     );
 }
 
