@@ -328,3 +328,31 @@ fn committed_reference_blob_is_current() {
         ivslam_core::workload::REFERENCE_QVGA_MODEL
     );
 }
+
+/// The fuzz target's seed of the reference architecture itself
+/// (`fuzz/seeds/model_blob/reference-64x48-mode3.bin`: mode byte 3, the two geometry bytes,
+/// then the blob), so the fuzzer starts from every op the exported networks use at the channel
+/// counts the AVX2 kernels take, at a size it runs (`IVSLAM_BLESS=1` rewrites it).
+#[test]
+fn fuzz_seed_of_the_reference_network_is_current() {
+    let (h, w) = (48u8, 64u8);
+    let g = graph::reference(usize::from(h), usize::from(w), 1);
+    let (_, blob) = export(&g);
+    let m = Model::parse(&blob).unwrap();
+    assert_eq!((m.height(), m.width()), (u16::from(h), u16::from(w)));
+    // The target's geometry bytes land on the header's one-byte varints.
+    assert_eq!((blob[5], blob[6]), (h, w));
+    let mut seed = vec![3u8, h, w];
+    seed.extend_from_slice(&blob);
+    let path = repo_root().join("fuzz/seeds/model_blob/reference-64x48-mode3.bin");
+    if std::env::var("IVSLAM_BLESS").as_deref() == Ok("1") {
+        std::fs::write(&path, &seed).unwrap();
+    }
+    let committed = std::fs::read(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (IVSLAM_BLESS=1 creates it)", path.display()));
+    assert!(
+        committed == seed,
+        "{} is stale; rerun with IVSLAM_BLESS=1",
+        path.display()
+    );
+}
