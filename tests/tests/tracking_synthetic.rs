@@ -17,16 +17,38 @@
 //! yardstick), must be finite, and most frames must be posed.
 //!
 //! Rendering dominates the run time (≈ 25 s for 150 KITTI-size frames on 2 cores), so sequences
-//! are short and cached under the temp folder by (suite, index, frames, resolution). The renderer is
+//! are short and cached under the temp folder by (suite, index, frames, resolution). A test that
+//! needs fewer frames replays a prefix of the longest render of that sequence (the world and the
+//! motion do not depend on the length: `synth::Sequence::generate`). The renderer is
 //! deterministic, but a cached copy predates any change to it: delete the cache folder after
 //! changing the renderer (CI starts without one).
 
 use ivslam_host::dataset;
 use ivslam_host::replay::{self, Options, Summary};
 use ivslam_host::synth::{self, Resolution, SequenceId, Split, Suite};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
-fn rendered(suite: Suite, index: usize, frames: usize, res: Resolution) -> PathBuf {
+/// Frames of each test-split sequence replayed by the split tests (QVGA renders in ≈ 0.06 s
+/// clean and ≈ 0.15 s challenging per frame on one core).
+const SPLIT_FRAMES: usize = 200;
+
+/// The first `frames` frames of test sequence (`suite`, `index`) at `res`, as a directory and the
+/// frame count to replay from it: at QVGA the render is the split tests' [`SPLIT_FRAMES`], which
+/// the shorter tests replay a prefix of, so no sequence is rendered twice.
+fn rendered(suite: Suite, index: usize, frames: usize, res: Resolution) -> (PathBuf, usize) {
+    let len = match res {
+        Resolution::Qvga => frames.max(SPLIT_FRAMES),
+        _ => frames,
+    };
+    (render_cached(suite, index, len, res), frames)
+}
+
+fn render_cached(suite: Suite, index: usize, frames: usize, res: Resolution) -> PathBuf {
+    // Tests run on parallel threads and some share a sequence: one renders it, the others wait
+    // (each render uses every core anyway).
+    static RENDERING: Mutex<()> = Mutex::new(());
+    let _one_at_a_time = RENDERING.lock().unwrap_or_else(|e| e.into_inner());
     let dir = std::env::temp_dir().join(format!(
         "ivslam-synth-cache-{}/{suite:?}-test-{index}-{frames}-{res:?}",
         env!("CARGO_PKG_VERSION")
@@ -37,19 +59,27 @@ fn rendered(suite: Suite, index: usize, frames: usize, res: Resolution) -> PathB
             return dir;
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    // Rendered beside, then renamed into place: a run killed halfway, or another test process
+    // rendering the same sequence, never leaves a partial copy under the final name.
+    let part = dir.with_extension(format!("part-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&part);
     let id = SequenceId::new(suite, Split::Test, index).unwrap();
     let seq = synth::Sequence::generate(id, res, Some(frames)).unwrap();
-    synth::write_sequence(&seq, &dir, false).unwrap();
+    synth::write_sequence(&seq, &part, false).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    if std::fs::rename(&part, &dir).is_err() {
+        // Another process put its (identical) copy there first.
+        let _ = std::fs::remove_dir_all(&part);
+    }
     dir
 }
 
-fn run(dir: &std::path::Path, preset: &str, name: &str) -> Summary {
-    run_with(dir, preset, name, None)
+fn run((dir, frames): &(PathBuf, usize), preset: &str, name: &str) -> Summary {
+    run_with((dir, *frames), preset, name, None)
 }
 
 fn run_with(
-    dir: &std::path::Path,
+    (dir, frames): (&Path, usize),
     preset: &str,
     name: &str,
     rpe_delta: Option<ivslam_host::eval::Delta>,
@@ -63,11 +93,15 @@ fn run_with(
             out: out.clone(),
             records: false,
             progress: false,
-            max_frames: None,
+            max_frames: Some(frames),
             rpe_delta,
         },
     )
     .unwrap();
+    assert_eq!(
+        s.frames, frames,
+        "{name}: the render is shorter than the test"
+    );
     let _ = std::fs::remove_dir_all(&out);
     eprintln!("{preset:>5}: {}", ivslam_host::cmd::replay::table_row(&s));
     s
@@ -83,7 +117,7 @@ fn clean_test_split_at_kitti_resolution_within_1_percent() {
     for index in 0..synth::TEST_SEQUENCES {
         let dir = rendered(Suite::Clean, index, KITTI_SPLIT_FRAMES, Resolution::Kitti);
         let s = run_with(
-            &dir,
+            (&dir.0, dir.1),
             "kitti",
             &format!("clean-kitti-{index}"),
             Some(ivslam_host::eval::Delta::Meters(split_delta_m(index))),
@@ -154,10 +188,6 @@ fn challenging_street_is_reported_and_repeats() {
     }
 }
 
-/// Frames of each test-split sequence replayed by the split tests (QVGA renders in ≈ 0.06 s
-/// clean and ≈ 0.15 s challenging per frame on one core).
-const SPLIT_FRAMES: usize = 200;
-
 /// Regression bounds on the Qvga preset's translational RPE per clean test sequence, %: the
 /// figures measured on the first 200 frames (streets 10 m pairs, rooms 1 m pairs: 2.67, 3.25,
 /// 3.13, 1.82, 3.35, 2.45 % on 2026-12-12), plus 20 %.
@@ -170,7 +200,7 @@ fn split_table(suite: Suite) -> Vec<Summary> {
     for index in 0..synth::TEST_SEQUENCES {
         let dir = rendered(suite, index, SPLIT_FRAMES, Resolution::Qvga);
         rows.push(run_with(
-            &dir,
+            (&dir.0, dir.1),
             "qvga",
             &format!("{suite:?}-split-{index}"),
             Some(ivslam_host::eval::Delta::Meters(split_delta_m(index))),
