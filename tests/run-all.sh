@@ -54,17 +54,27 @@ step "core for bare-metal targets"
 cargo build -p ivslam-core --release --locked --target thumbv7em-none-eabihf
 cargo build -p ivslam-core --release --locked --target aarch64-unknown-none
 
-step "firmware under QEMU (Cortex-M7, mps2-an500) against its golden output"
-# The cross-architecture tests build the firmware (machine paths remapped, so its section sizes
-# do not depend on where this checkout lives), run it in QEMU and compare with tests/golden/.
-cargo test --locked -p ivslam-tests --test cross_arch -- --nocapture
+step "build every test (one build, which the test steps below share)"
+cargo test --workspace --locked --no-run
+
+# The cross-architecture tests, picked by name out of that build. (`--test cross_arch` would
+# resolve features without the other packages' dev-dependencies, and so rebuild tract and half
+# its dependency tree a second time: about 3.5 minutes of a cold run.)
+xarch=(x86_digests_match_golden cortex_m7_ firmware_ aarch64_matches_x86)
+step "firmware under QEMU (Cortex-M7, mps2-an500) and AArch64 under qemu-user, against x86-64 and tests/golden/"
+# They build the firmware (machine paths remapped, so its section sizes do not depend on where
+# this checkout lives), run it in QEMU and compare with tests/golden/: the costmap, ORB and BA
+# workloads (cross_arch.rs) and the Qvga tracker replaying a packed sequence (mcu_replay.rs).
+cargo test --workspace --locked -q -- --nocapture "${xarch[@]}"
 
 step "fuzz the model and image parsers (libFuzzer, 30 s + 10 s; fails on any crash)"
 # Also replays the committed seeds, so a format change that breaks them fails here too.
 bash fuzz/run.sh 30 model_blob
 bash fuzz/run.sh 10 pgm
 
-step "cargo test --workspace"
-cargo test --workspace --locked
+step "cargo test --workspace (all other tests)"
+skip=()
+for t in "${xarch[@]}"; do skip+=(--skip "$t"); done
+cargo test --workspace --locked -- "${skip[@]}"
 
 step "done in $(( $(date +%s) - start ))s"
