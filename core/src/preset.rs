@@ -8,7 +8,7 @@
 //!
 //! | preset | image | target | features | window | map points |
 //! |---|---|---|---|---|---|
-//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 400 | 4 | 720 |
+//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 350 | 4 | 650 |
 //! | `Vga` | 640×480 | Cortex-A | 1200 | 7 | 5000 |
 //! | `Kitti` | 1241×376 | Cortex-A | 2000 | 10 | 10000 |
 //!
@@ -16,8 +16,9 @@
 //! assertion checks that the state plus the reserved stack fits the 1 MiB budget.
 //!
 //! `Qvga` was 500 features / 5 keyframes / 1500 points; with the tracker and the window BA in
-//! the state that came to 1.18 MiB, so it is 400 / 4 / 720 (the map holds two keyframes' worth
-//! of stereo points per window keyframe). The two 8-level pyramids (465 KiB) dominate.
+//! the state that came to 1.18 MiB, so it became 400 / 4 / 720, and 350 / 4 / 650 once the ORB
+//! scratch and the CNN arena joined the state (the map holds about two keyframes' worth of
+//! stereo points per window keyframe). The two 8-level pyramids (465 KiB) dominate.
 
 use crate::pyramid::{self, MAX_LEVELS};
 

@@ -4,7 +4,7 @@
 //! frames of each rendered at KITTI resolution with the Kitti preset: no failure and
 //! translational RPE ≤ 1 % on every sequence (10 m pairs on the streets, 1 m in the rooms).
 //! Clean test streets 0, 2 and 4 (a car on a street, first 150 frames ≈ 100 m each) rendered at
-//! QVGA with the Qvga preset (400 features, 4 window keyframes, 720 map points: what fits the
+//! QVGA with the Qvga preset (350 features, 4 window keyframes, 650 map points: what fits the
 //! MCU): no failure, and regression bounds on the mean RPE and on each (QVGA's 228 px focal
 //! length and the small map cost accuracy). Challenging test
 //! sequence 0 (first 100 frames): the baseline's failures, MDBF and RPE are printed (the figures
