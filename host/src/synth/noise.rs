@@ -155,7 +155,7 @@ fn gradient2_lanes(x: &[f32; LANES], y: &[f32; LANES], seed: &[u32; LANES]) -> [
 /// Band-limited fractal sum of 2-D gradient noise: octaves of period `base_period / 2^k`,
 /// amplitude `gain^k`, `octaves` of them.
 ///
-/// The octaves' noise is computed up to [`LANES`] at a time, then summed one by one in octave
+/// The octaves' noise is computed up to eight at a time, then summed one by one in octave
 /// order, so the sum is the same bits as a plain loop over the octaves (a test checks it).
 pub fn fbm2(
     x: f32,
