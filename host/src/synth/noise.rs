@@ -89,10 +89,13 @@ fn gradient2_in(x: f32, y: f32, xi: i32, yi: i32, seed: u32) -> f32 {
     let (xf, yf) = (xi as f32, yi as f32);
     let (fx, fy) = (x - xf, y - yf);
     let (u, v) = (fade(fx), fade(fy));
+    // Wrapping adds: the same values, and no overflow check (which, in builds that check,
+    // would keep `gradient2_lanes` from vectorising).
+    let (xj, yj) = (xi.wrapping_add(1), yi.wrapping_add(1));
     let n00 = grad2(hash2(xi, yi, seed), fx, fy);
-    let n10 = grad2(hash2(xi + 1, yi, seed), fx - 1.0, fy);
-    let n01 = grad2(hash2(xi, yi + 1, seed), fx, fy - 1.0);
-    let n11 = grad2(hash2(xi + 1, yi + 1, seed), fx - 1.0, fy - 1.0);
+    let n10 = grad2(hash2(xj, yi, seed), fx - 1.0, fy);
+    let n01 = grad2(hash2(xi, yj, seed), fx, fy - 1.0);
+    let n11 = grad2(hash2(xj, yj, seed), fx - 1.0, fy - 1.0);
     let a = n00 + u * (n10 - n00);
     let b = n01 + u * (n11 - n01);
     a + v * (b - a)
