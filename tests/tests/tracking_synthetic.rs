@@ -26,7 +26,7 @@
 use ivslam_host::dataset;
 use ivslam_host::replay::{self, Options, Summary};
 use ivslam_host::synth::{self, Resolution, SequenceId, Split, Suite};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Mutex;
 
 /// Frames of each test-split sequence replayed by the split tests (QVGA renders in ≈ 0.06 s
@@ -74,12 +74,13 @@ fn render_cached(suite: Suite, index: usize, frames: usize, res: Resolution) -> 
     dir
 }
 
-fn run((dir, frames): &(PathBuf, usize), preset: &str, name: &str) -> Summary {
-    run_with((dir, *frames), preset, name, None)
+fn run(render: &(PathBuf, usize), preset: &str, name: &str) -> Summary {
+    run_with(render, preset, name, None)
 }
 
+/// Replays the first frames of a render (as [`rendered`] returns it) with `preset`.
 fn run_with(
-    (dir, frames): (&Path, usize),
+    (dir, frames): &(PathBuf, usize),
     preset: &str,
     name: &str,
     rpe_delta: Option<ivslam_host::eval::Delta>,
@@ -93,13 +94,13 @@ fn run_with(
             out: out.clone(),
             records: false,
             progress: false,
-            max_frames: Some(frames),
+            max_frames: Some(*frames),
             rpe_delta,
         },
     )
     .unwrap();
     assert_eq!(
-        s.frames, frames,
+        s.frames, *frames,
         "{name}: the render is shorter than the test"
     );
     let _ = std::fs::remove_dir_all(&out);
@@ -117,7 +118,7 @@ fn clean_test_split_at_kitti_resolution_within_1_percent() {
     for index in 0..synth::TEST_SEQUENCES {
         let dir = rendered(Suite::Clean, index, KITTI_SPLIT_FRAMES, Resolution::Kitti);
         let s = run_with(
-            (&dir.0, dir.1),
+            &dir,
             "kitti",
             &format!("clean-kitti-{index}"),
             Some(ivslam_host::eval::Delta::Meters(split_delta_m(index))),
@@ -200,7 +201,7 @@ fn split_table(suite: Suite) -> Vec<Summary> {
     for index in 0..synth::TEST_SEQUENCES {
         let dir = rendered(suite, index, SPLIT_FRAMES, Resolution::Qvga);
         rows.push(run_with(
-            (&dir.0, dir.1),
+            &dir,
             "qvga",
             &format!("{suite:?}-split-{index}"),
             Some(ivslam_host::eval::Delta::Meters(split_delta_m(index))),
