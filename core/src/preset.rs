@@ -17,8 +17,9 @@
 //!
 //! `Qvga` was 500 features / 5 keyframes / 1500 points; with the tracker and the window BA in
 //! the state that came to 1.18 MiB, so it became 400 / 4 / 720, and 350 / 4 / 650 once the ORB
-//! scratch and the CNN arena joined the state (the map holds about two keyframes' worth of
-//! stereo points per window keyframe). The two 8-level pyramids (465 KiB) dominate.
+//! scratch and the CNN arena joined the state. The arena now shares one region with ORB's
+//! blurred level ([`qvga::SHARED_REGION_BYTES`]: the two are never live at the same time), which
+//! frees 75 KiB. The two 8-level pyramids (465 KiB) dominate.
 
 use crate::pyramid::{self, MAX_LEVELS};
 
@@ -45,6 +46,15 @@ pub const fn total_bytes(components: &[Component]) -> usize {
 /// Ceiling division for grid sizes.
 pub const fn div_ceil(a: usize, b: usize) -> usize {
     a.div_ceil(b)
+}
+
+/// The larger of `a` and `b` (a `const fn`, for sizes).
+pub const fn max(a: usize, b: usize) -> usize {
+    if a > b {
+        a
+    } else {
+        b
+    }
 }
 
 /// A preset's numbers at run time.
@@ -181,8 +191,15 @@ macro_rules! define_preset {
                 * (MAX_FEATURES + 2 * div_ceil(WIDTH, crate::orb::CELL_PX) * div_ceil(HEIGHT, crate::orb::CELL_PX));
             /// One image's ORB features at the preset's budget.
             pub type Features = crate::orb::Features<MAX_FEATURES>;
-            /// The ORB extractor's working memory for the preset's largest image.
-            pub type OrbScratch = crate::orb::OrbScratch<PIXELS, WIDTH, ORB_CANDIDATES>;
+            /// Bytes of the region the ORB extractor's blurred level and the CNN activation
+            /// arena share: the larger of the two. They are never live at the same time (the
+            /// costmap is inferred before the features are extracted, and only its grid is
+            /// kept), so the state holds the region once.
+            pub const SHARED_REGION_BYTES: usize = max(PIXELS, MODEL_ARENA_BYTES);
+            /// The ORB extractor's working memory for the preset's largest image, its
+            /// blurred-level buffer widened to [`SHARED_REGION_BYTES`] so that it also holds the
+            /// CNN activation arena (`OrbScratch::arena_mut`).
+            pub type OrbScratch = crate::orb::OrbScratch<SHARED_REGION_BYTES, WIDTH, ORB_CANDIDATES>;
             /// Stereo results for one left feature set.
             pub type StereoMatches = crate::stereo::StereoMatches<MAX_FEATURES>;
             /// The stereo matcher's working memory.
@@ -192,10 +209,12 @@ macro_rules! define_preset {
             pub type Tracker =
                 crate::tracking::Tracker<MAX_FEATURES, MAX_MAP_POINTS, WINDOW_KEYFRAMES>;
             /// The tracker's buffers outside [`Tracker`]: pyramids, features, ORB and stereo
-            /// scratch and the window BA (the components listed under those names).
+            /// scratch (with the CNN arena in ORB's region) and the window BA (the components listed
+            /// under those names).
             pub type TrackerWorkspace = crate::tracking::Workspace<
                 PYRAMID_BYTES,
                 PIXELS,
+                SHARED_REGION_BYTES,
                 WIDTH,
                 ORB_CANDIDATES,
                 MAX_FEATURES,
@@ -210,10 +229,12 @@ macro_rules! define_preset {
                 Component { name: "pyramid (right)", bytes: core::mem::size_of::<Pyramid>() },
                 Component { name: "ORB features (left)", bytes: core::mem::size_of::<Features>() },
                 Component { name: "ORB features (right)", bytes: core::mem::size_of::<Features>() },
-                Component { name: "ORB scratch", bytes: core::mem::size_of::<OrbScratch>() },
+                Component {
+                    name: "ORB scratch + CNN arena (shared)",
+                    bytes: core::mem::size_of::<OrbScratch>(),
+                },
                 Component { name: "stereo matches", bytes: core::mem::size_of::<StereoMatches>() },
                 Component { name: "stereo scratch", bytes: core::mem::size_of::<StereoScratch>() },
-                Component { name: "model arena", bytes: MODEL_ARENA_BYTES },
                 Component { name: "costmap grid", bytes: COSTMAP_WIDTH * COSTMAP_HEIGHT },
                 Component { name: Tracker::MEMORY[0].0, bytes: Tracker::MEMORY[0].1 },
                 Component { name: Tracker::MEMORY[1].0, bytes: Tracker::MEMORY[1].1 },
@@ -251,9 +272,8 @@ define_preset!(
     /// 320×240 on a Cortex-M7 with 1 MiB of SRAM.
     ///
     /// Capacities were cut (350 features, 650 map points) so the full tracker state — both
-    /// pyramids, ORB, stereo, the 132 KiB CNN arena, map, window and window BA — fits beside the
-    /// 64 KiB stack. The CNN arena and the ORB scratch are never live at the same time; sharing
-    /// one region between them (planned) frees ~120 KiB for the DESIGN's ~500 features.
+    /// pyramids, ORB with the CNN arena in its region, stereo, map, window and window BA — fits
+    /// beside the 64 KiB stack.
     qvga, "qvga",
     width: 320, height: 240, features: 350, window: 4,
     map_points: 650, arena: QVGA_ARENA_BYTES, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
@@ -289,6 +309,25 @@ mod tests {
         assert!(!qvga::INFO.accepts(321, 240));
         assert_eq!(kitti::COSTMAP_WIDTH, 156);
         assert_eq!(qvga::INFO.state_bytes(), qvga::STATE_BYTES);
+    }
+
+    #[test]
+    fn orb_region_holds_the_arena() {
+        use std::boxed::Box;
+        assert!(qvga::SHARED_REGION_BYTES >= qvga::MODEL_ARENA_BYTES.max(qvga::PIXELS));
+        assert!(vga::SHARED_REGION_BYTES >= vga::MODEL_ARENA_BYTES.max(vga::PIXELS));
+        assert!(kitti::SHARED_REGION_BYTES >= kitti::MODEL_ARENA_BYTES.max(kitti::PIXELS));
+        let mut s = Box::new(qvga::OrbScratch::new());
+        assert_eq!(s.arena_mut().len(), qvga::SHARED_REGION_BYTES);
+        // Listed once, under the shared name.
+        assert!(!qvga::COMPONENTS.iter().any(|c| c.name == "model arena"));
+        assert_eq!(
+            qvga::COMPONENTS
+                .iter()
+                .filter(|c| c.name.contains("CNN arena"))
+                .count(),
+            1
+        );
     }
 
     #[test]

@@ -281,12 +281,11 @@ const QVGA_GRID: usize = crate::preset::qvga::COSTMAP_WIDTH * crate::preset::qvg
 pub struct Workspace {
     /// Pyramid of the input image.
     pub pyramid: crate::preset::qvga::Pyramid,
-    /// ORB extractor working memory.
+    /// ORB extractor working memory; its region is also the CNN activation arena
+    /// (`OrbScratch::arena_mut`), as in the tracker's workspace.
     pub orb_scratch: crate::preset::qvga::OrbScratch,
     /// ORB features of the input image.
     pub features: crate::preset::qvga::Features,
-    /// CNN activation arena.
-    pub arena: [i8; crate::preset::qvga::MODEL_ARENA_BYTES],
     /// Costmap grid.
     pub costmap: [u8; QVGA_GRID],
 }
@@ -304,7 +303,6 @@ impl Workspace {
             pyramid: Pyramid::new(),
             orb_scratch: crate::orb::OrbScratch::new(),
             features: crate::orb::Features::new(),
-            arena: [0; crate::preset::qvga::MODEL_ARENA_BYTES],
             costmap: [0; QVGA_GRID],
         }
     }
@@ -407,7 +405,7 @@ pub fn costmap(
     let stats = model
         .run_into(
             image,
-            &mut ws.arena,
+            ws.orb_scratch.arena_mut(),
             &mut ws.costmap,
             &crate::cnn::Config::default(),
         )
@@ -495,6 +493,7 @@ pub fn tracking<
     const W: usize,
     const B: usize,
     const P: usize,
+    const R: usize,
     const WID: usize,
     const C: usize,
     const KF: usize,
@@ -502,7 +501,7 @@ pub fn tracking<
     const O: usize,
 >(
     tracker: &mut crate::tracking::Tracker<F, M, W>,
-    ws: &mut crate::tracking::Workspace<B, P, WID, C, F, KF, BP, O>,
+    ws: &mut crate::tracking::Workspace<B, P, R, WID, C, F, KF, BP, O>,
     frames: impl Iterator<Item = (ImageView<'a>, ImageView<'a>, i64)>,
 ) -> TrackingDigests {
     let mut d = Digest::new();

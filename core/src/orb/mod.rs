@@ -387,7 +387,9 @@ fn by_strength(a: &Candidate, b: &Candidate) -> core::cmp::Ordering {
 }
 
 /// Working memory of the extractor: one blurred level of up to `PIXELS` px (rows up to `WIDTH`
-/// px) and `CANDS` candidates per level. Owned by the caller; contents are scratch.
+/// px) and `CANDS` candidates per level. Owned by the caller; contents are scratch, and the
+/// blurred-level buffer may be lent to another stage between extractions
+/// ([`Self::region_mut`]).
 pub struct OrbScratch<const PIXELS: usize, const WIDTH: usize, const CANDS: usize> {
     blurred: [u8; PIXELS],
     blur_rows: [[u16; WIDTH]; 7],
@@ -423,6 +425,21 @@ impl<const PIXELS: usize, const WIDTH: usize, const CANDS: usize> OrbScratch<PIX
             pool: [C; CANDS],
             deferred: [0; DEFER_WORDS],
         }
+    }
+
+    /// The blurred-level buffer, all `PIXELS` bytes, lent out between extractions.
+    ///
+    /// Nothing in it outlives an extraction: each one writes the bytes it reads, so another
+    /// stage may use the region in between and the next extraction overwrites it. A preset sizes
+    /// `PIXELS` to hold the CNN activation arena too, so the costmap inference and ORB share it
+    /// (see `preset`).
+    pub fn region_mut(&mut self) -> &mut [u8] {
+        &mut self.blurred
+    }
+
+    /// [`Self::region_mut`] as the `i8` activation arena of [`crate::cnn::Model::run_into`].
+    pub fn arena_mut(&mut self) -> &mut [i8] {
+        bytemuck::cast_slice_mut(&mut self.blurred)
     }
 }
 

@@ -166,6 +166,54 @@ fn costmap_moves_features_to_reliable_regions() {
     assert!(lg > 0);
 }
 
+/// The region lent out between extractions (`region_mut`, the CNN arena in a preset's
+/// workspace) may hold anything when an extraction starts: the features do not depend on it.
+#[test]
+fn lent_region_contents_do_not_change_features() {
+    let digest = |f: &Features<1000>| {
+        let mut d = crate::digest::Digest::new();
+        f.digest_into(&mut d);
+        d.value()
+    };
+    let (cw, ch) = (W / 8, H / 8);
+    let cells: Vec<u8> = (0..cw * ch).map(|i| (i * 37 % 251) as u8).collect();
+    let cm = CostmapView::new(&cells, cw, ch, 8).unwrap();
+    for (w, h, seed) in [(W, H, 2020), (200, 150, 7), (W, 96, 11)] {
+        let px = pattern(w, h, seed);
+        let mut pyr = Box::new(Pyr::new());
+        pyr.build(&ImageView::packed(&px, w, h).unwrap(), 8, 1.2)
+            .unwrap();
+        for costmap in [None, Some(&cm)]
+            .into_iter()
+            .filter(|c| c.is_none() || w == W && h == H)
+        {
+            let run = |fill: &dyn Fn(usize) -> u8| {
+                let mut scratch = Box::new(Scratch::new());
+                for (i, b) in scratch.region_mut().iter_mut().enumerate() {
+                    *b = fill(i);
+                }
+                let mut f = Box::new(Features::<1000>::new());
+                extract_into(&pyr, costmap, &Config::new(500), &mut scratch, &mut f).unwrap();
+                assert!(f.len() > 100, "{w}x{h}: {} features", f.len());
+                digest(&f)
+            };
+            let zeroed = run(&|_| 0);
+            assert_eq!(run(&|_| 0xff), zeroed, "{w}x{h}, all 0xff");
+            assert_eq!(run(&|_| 0x80), zeroed, "{w}x{h}, all 0x80");
+            assert_eq!(
+                run(&|i| (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15).to_le_bytes()[7]),
+                zeroed,
+                "{w}x{h}, noise"
+            );
+        }
+    }
+    // The arena view is the same bytes.
+    let mut s = Box::new(Scratch::new());
+    s.arena_mut()[5] = -1;
+    assert_eq!(s.region_mut()[5], 0xff);
+    assert_eq!(s.region_mut().len(), W * H);
+}
+
 #[test]
 fn descriptors_survive_a_small_shift() {
     // The same texture shifted by 2 px: most level-0 features find their twin at Hamming < 50.

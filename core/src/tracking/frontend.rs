@@ -14,12 +14,14 @@ use crate::orb::{self, Features, OrbScratch};
 use crate::pyramid::Pyramid;
 use crate::stereo::{self, StereoMatches, StereoScratch};
 
-/// Working memory of the front end for images of up to `P` pixels, `WID` px wide, with
+/// Working memory of the front end for images of up to `P` pixels, `WID` px wide (ORB's
+/// region `R` bytes), with
 /// pyramids of `B` bytes, `C` FAST candidates and `F` features per image, and a window BA of
 /// `KF` keyframes, `BP` points and `O` observations.
 pub struct Workspace<
     const B: usize,
     const P: usize,
+    const R: usize,
     const WID: usize,
     const C: usize,
     const F: usize,
@@ -35,8 +37,10 @@ pub struct Workspace<
     pub left: Features<F>,
     /// Right features.
     pub right: Features<F>,
-    /// ORB working memory (shared by both images, one after the other).
-    pub orb: OrbScratch<P, WID, C>,
+    /// ORB working memory (shared by both images, one after the other), its blurred-level
+    /// buffer `R ≥ P` bytes so that it can also lend the CNN activation arena
+    /// ([`OrbScratch::arena_mut`]) between extractions.
+    pub orb: OrbScratch<R, WID, C>,
     /// Stereo results per left feature.
     pub matches: StereoMatches<F>,
     /// Stereo working memory.
@@ -50,13 +54,14 @@ pub struct Workspace<
 impl<
         const B: usize,
         const P: usize,
+        const R: usize,
         const WID: usize,
         const C: usize,
         const F: usize,
         const KF: usize,
         const BP: usize,
         const O: usize,
-    > Default for Workspace<B, P, WID, C, F, KF, BP, O>
+    > Default for Workspace<B, P, R, WID, C, F, KF, BP, O>
 {
     fn default() -> Self {
         Self::new()
@@ -66,13 +71,14 @@ impl<
 impl<
         const B: usize,
         const P: usize,
+        const R: usize,
         const WID: usize,
         const C: usize,
         const F: usize,
         const KF: usize,
         const BP: usize,
         const O: usize,
-    > Workspace<B, P, WID, C, F, KF, BP, O>
+    > Workspace<B, P, R, WID, C, F, KF, BP, O>
 {
     /// An empty workspace extracting `F` features per image (see also [`Workspace::new_const`]).
     pub fn new() -> Self {
@@ -146,6 +152,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
     pub fn track<
         const B: usize,
         const P: usize,
+        const R: usize,
         const WID: usize,
         const C: usize,
         const KF: usize,
@@ -157,7 +164,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         right: &ImageView<'_>,
         t_ns: i64,
         costmap: Option<&CostmapView<'_>>,
-        ws: &mut Workspace<B, P, WID, C, F, KF, BP, O>,
+        ws: &mut Workspace<B, P, R, WID, C, F, KF, BP, O>,
     ) -> Result<&super::FrameReport<F>, TrackError> {
         self.track_probed(left, right, t_ns, costmap, ws, &mut NoProbe)
     }
@@ -166,6 +173,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
     pub fn track_probed<
         const B: usize,
         const P: usize,
+        const R: usize,
         const WID: usize,
         const C: usize,
         const KF: usize,
@@ -177,7 +185,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         right: &ImageView<'_>,
         t_ns: i64,
         costmap: Option<&CostmapView<'_>>,
-        ws: &mut Workspace<B, P, WID, C, F, KF, BP, O>,
+        ws: &mut Workspace<B, P, R, WID, C, F, KF, BP, O>,
         probe: &mut dyn Probe,
     ) -> Result<&super::FrameReport<F>, TrackError> {
         self.check_time(t_ns)?;
@@ -202,6 +210,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
     pub fn track_pyramids<
         const B: usize,
         const P: usize,
+        const R: usize,
         const WID: usize,
         const C: usize,
         const KF: usize,
@@ -211,7 +220,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         &mut self,
         t_ns: i64,
         costmap: Option<&CostmapView<'_>>,
-        ws: &mut Workspace<B, P, WID, C, F, KF, BP, O>,
+        ws: &mut Workspace<B, P, R, WID, C, F, KF, BP, O>,
         probe: &mut dyn Probe,
     ) -> Result<&super::FrameReport<F>, TrackError> {
         self.check_time(t_ns)?;
@@ -260,6 +269,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
     fn track_built<
         const B: usize,
         const P: usize,
+        const R: usize,
         const WID: usize,
         const C: usize,
         const KF: usize,
@@ -271,7 +281,7 @@ impl<const F: usize, const M: usize, const W: usize> Tracker<F, M, W> {
         h: usize,
         t_ns: i64,
         costmap: Option<&CostmapView<'_>>,
-        ws: &mut Workspace<B, P, WID, C, F, KF, BP, O>,
+        ws: &mut Workspace<B, P, R, WID, C, F, KF, BP, O>,
         probe: &mut dyn Probe,
     ) -> Result<&super::FrameReport<F>, TrackError> {
         orb::extract_into(

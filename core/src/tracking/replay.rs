@@ -307,6 +307,7 @@ pub fn replay<
     const W: usize,
     const B: usize,
     const P: usize,
+    const RB: usize,
     const WID: usize,
     const C: usize,
     const KF: usize,
@@ -316,7 +317,7 @@ pub fn replay<
     src: &mut R,
     file_len: u64,
     tracker: &mut Tracker<F, M, W>,
-    ws: &mut Workspace<B, P, WID, C, F, KF, BP, O>,
+    ws: &mut Workspace<B, P, RB, WID, C, F, KF, BP, O>,
     out: &mut dyn Write,
 ) -> Result<Summary, ReplayError<R::Error>> {
     if file_len < HEADER_BYTES as u64 {

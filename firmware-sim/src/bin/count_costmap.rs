@@ -108,7 +108,7 @@ fn kernels(ws: &mut Workspace) -> [(&'static str, u64, u64); 3] {
         c[4..8].copy_from_slice(&(1i32 << 30).to_le_bytes());
         c[8] = (-8i8) as u8;
     }
-    let (a, b) = ws.arena.split_at_mut(1200 * 48);
+    let (a, b) = ws.orb_scratch.arena_mut().split_at_mut(1200 * 48);
     let out = OutQuant {
         zero_point: -3,
         lo: -128,
