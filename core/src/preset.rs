@@ -8,7 +8,7 @@
 //!
 //! | preset | image | target | features | window | map points |
 //! |---|---|---|---|---|---|
-//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 350 | 4 | 650 |
+//! | `Qvga` | 320×240 | Cortex-M7, 1 MiB SRAM | 450 | 4 | 800 |
 //! | `Vga` | 640×480 | Cortex-A | 1200 | 7 | 5000 |
 //! | `Kitti` | 1241×376 | Cortex-A | 2000 | 10 | 10000 |
 //!
@@ -17,9 +17,10 @@
 //!
 //! `Qvga` was 500 features / 5 keyframes / 1500 points; with the tracker and the window BA in
 //! the state that came to 1.18 MiB, so it became 400 / 4 / 720, and 350 / 4 / 650 once the ORB
-//! scratch and the CNN arena joined the state. The arena now shares one region with ORB's
-//! blurred level ([`qvga::SHARED_REGION_BYTES`]: the two are never live at the same time), which
-//! frees 75 KiB. The two 8-level pyramids (465 KiB) dominate.
+//! scratch and the CNN arena joined the state. Since the arena shares one region with ORB's
+//! blurred level ([`qvga::SHARED_REGION_BYTES`]: the two are never live at the same time), the
+//! 75 KiB that freed hold 450 / 4 / 800 (99 % of the budget with the stack reserve). The two
+//! 8-level pyramids (465 KiB) dominate.
 
 use crate::pyramid::{self, MAX_LEVELS};
 
@@ -271,12 +272,12 @@ macro_rules! define_preset {
 define_preset!(
     /// 320×240 on a Cortex-M7 with 1 MiB of SRAM.
     ///
-    /// Capacities were cut (350 features, 650 map points) so the full tracker state — both
-    /// pyramids, ORB with the CNN arena in its region, stereo, map, window and window BA — fits
-    /// beside the 64 KiB stack.
+    /// Capacities were cut (450 features, 800 map points, from the DESIGN's ~500) so the full
+    /// tracker state — both pyramids, ORB with the CNN arena in its region, stereo, map, window
+    /// and window BA — fits beside the 64 KiB stack.
     qvga, "qvga",
-    width: 320, height: 240, features: 350, window: 4,
-    map_points: 650, arena: QVGA_ARENA_BYTES, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
+    width: 320, height: 240, features: 450, window: 4,
+    map_points: 800, arena: QVGA_ARENA_BYTES, ram_budget: 1024 * 1024, stack_reserve: 64 * 1024
 );
 define_preset!(
     /// 640×480 (EuRoC-class cameras) on a Cortex-A board.

@@ -4,7 +4,7 @@
 //! frames of each rendered at KITTI resolution with the Kitti preset: no failure and
 //! translational RPE ≤ 1 % on every sequence (10 m pairs on the streets, 1 m in the rooms).
 //! Clean test streets 0, 2 and 4 (a car on a street, first 150 frames ≈ 100 m each) rendered at
-//! QVGA with the Qvga preset (350 features, 4 window keyframes, 650 map points: what fits the
+//! QVGA with the Qvga preset (450 features, 4 window keyframes, 800 map points: what fits the
 //! MCU): no failure, and regression bounds on the mean RPE and on each (QVGA's 228 px focal
 //! length and the small map cost accuracy). Challenging test
 //! sequence 0 (first 100 frames): the baseline's failures, MDBF and RPE are printed (the figures
@@ -137,11 +137,12 @@ fn clean_test_split_at_kitti_resolution_within_1_percent() {
 
 /// Regression bounds on the Qvga preset's translational RPE over the first 150 frames of clean
 /// test streets 0, 2 and 4 (10 m pairs), %: on their mean, and on each. Measured 2026-12-18
-/// with sub-pixel keypoints: 2.52, 2.15, 2.95 (mean 2.54); before them 2.50, 2.87, 3.56 (mean
-/// 2.97), which these bounds reject. One street alone moves by ±20 % with any change to the
-/// features, so the mean carries the tight bound.
-const QVGA_STREETS_MEAN_RPE_BOUND_PCT: f64 = 2.8;
-const QVGA_STREET_RPE_BOUND_PCT: f64 = 3.3;
+/// with 450 features and 800 map points (the CNN arena sharing ORB's region): 2.07, 1.58, 1.82
+/// (mean 1.82); with 350 / 650 before it 2.52, 2.15, 2.95 (mean 2.54), and before sub-pixel
+/// keypoints 2.50, 2.87, 3.56 (mean 2.97), which these bounds reject. One street alone moves by
+/// ±20 % with any change to the features, so the mean carries the tight bound.
+const QVGA_STREETS_MEAN_RPE_BOUND_PCT: f64 = 2.1;
+const QVGA_STREET_RPE_BOUND_PCT: f64 = 2.5;
 
 #[test]
 fn clean_streets_at_qvga_within_their_bounds() {
@@ -190,11 +191,12 @@ fn challenging_street_is_reported_and_repeats() {
 }
 
 /// Regression bounds on the Qvga preset's translational RPE per clean test sequence, %: the
-/// figures measured on the first 200 frames (streets 10 m pairs, rooms 1 m pairs: 2.67, 3.25,
-/// 3.13, 1.82, 3.35, 2.45 % on 2026-12-12), plus 20 %.
+/// figures measured on the first 200 frames (streets 10 m pairs, rooms 1 m pairs: 1.98, 1.17,
+/// 1.67, 1.60, 1.94, 1.72 % on 2026-12-18 with 450 features and 800 map points; 2.67, 3.25,
+/// 3.13, 1.82, 3.35, 2.45 % on 2026-12-12 with 350 / 650), plus 20 %.
 /// The ≤ 1 % target is met at KITTI resolution (`clean_test_split_at_kitti_resolution_within_1_percent`);
 /// QVGA's 228 px focal length and the MCU-sized map cost about 2×.
-const CLEAN_SPLIT_RPE_BOUND_PCT: [f64; 6] = [3.3, 3.9, 3.8, 2.2, 4.1, 3.0];
+const CLEAN_SPLIT_RPE_BOUND_PCT: [f64; 6] = [2.4, 1.5, 2.0, 2.0, 2.4, 2.1];
 
 fn split_table(suite: Suite) -> Vec<Summary> {
     let mut rows = Vec::new();
