@@ -183,10 +183,13 @@ fn lent_region_contents_do_not_change_features() {
         let mut pyr = Box::new(Pyr::new());
         pyr.build(&ImageView::packed(&px, w, h).unwrap(), 8, 1.2)
             .unwrap();
-        for costmap in [None, Some(&cm)]
-            .into_iter()
-            .filter(|c| c.is_none() || w == W && h == H)
-        {
+        // The costmap grid is the full image's.
+        let costmaps: &[Option<&CostmapView<'_>>] = if (w, h) == (W, H) {
+            &[None, Some(&cm)]
+        } else {
+            &[None]
+        };
+        for &costmap in costmaps {
             let run = |fill: &dyn Fn(usize) -> u8| {
                 let mut scratch = Box::new(Scratch::new());
                 for (i, b) in scratch.region_mut().iter_mut().enumerate() {

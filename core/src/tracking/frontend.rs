@@ -14,10 +14,10 @@ use crate::orb::{self, Features, OrbScratch};
 use crate::pyramid::Pyramid;
 use crate::stereo::{self, StereoMatches, StereoScratch};
 
-/// Working memory of the front end for images of up to `P` pixels, `WID` px wide (ORB's
-/// region `R` bytes), with
-/// pyramids of `B` bytes, `C` FAST candidates and `F` features per image, and a window BA of
-/// `KF` keyframes, `BP` points and `O` observations.
+/// Working memory of the front end for images of up to `P` pixels, `WID` px wide, with
+/// pyramids of `B` bytes, ORB's region of `R ≥ P` bytes (checked at compile time), `C` FAST
+/// candidates and `F` features per image, and a window BA of `KF` keyframes, `BP` points and
+/// `O` observations.
 pub struct Workspace<
     const B: usize,
     const P: usize,
@@ -82,6 +82,7 @@ impl<
 {
     /// An empty workspace extracting `F` features per image (see also [`Workspace::new_const`]).
     pub fn new() -> Self {
+        const { assert!(R >= P, "ORB's region must hold the largest image") };
         Self {
             left_pyramid: Pyramid::new(),
             right_pyramid: Pyramid::new(),
@@ -98,6 +99,7 @@ impl<
     /// [`Workspace::new`] as a `const fn`, for a firmware's `static` (uses
     /// [`WindowBa::new_const`]).
     pub const fn new_const() -> Self {
+        const { assert!(R >= P, "ORB's region must hold the largest image") };
         Self {
             left_pyramid: Pyramid::new(),
             right_pyramid: Pyramid::new(),

@@ -18,7 +18,8 @@
 //!
 //! Memory: the tracker and its workspace (pyramids, ORB, stereo, window BA) are `static`s;
 //! each frame's planes are read straight into level 0 of the pyramids, so there is no image
-//! or sequence buffer. No costmap (the baseline), so no CNN arena.
+//! or sequence buffer. No costmap (the baseline): the CNN arena's part of ORB's region is
+//! counted in the workspace but not used.
 //! A bad, truncated or unreadable container is an `error:` line and a failure exit.
 
 #![no_std]
