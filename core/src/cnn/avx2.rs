@@ -298,7 +298,11 @@ fn pointwise_impl(
         b0 += match left {
             // Accumulators P·NB, plus NB weights (shared by the P pixels) and a broadcast,
             // within AVX2's sixteen registers (a spilling tile measured 1.5× slower).
-            6.. => g.run::<3, 2>(b0, out),
+            // Six blocks (48 channels) as one pixel-wide tile: each pixel's outputs are then a
+            // 32- and a 16-byte store, where two 3 × 2 tiles stored two 24-byte pieces each
+            // (37.4 against 39.2 µs for the Qvga expansion; 6 × 2 measured 42 µs).
+            6 => g.run::<6, 1>(b0, out),
+            7.. => g.run::<3, 2>(b0, out),
             4 | 5 => g.run::<4, 2>(b0, out),
             3 => g.run::<3, 3>(b0, out),
             2 => g.run::<2, 4>(b0, out),
