@@ -509,20 +509,25 @@ impl Pw<'_> {
         out: &mut [i8],
     ) {
         if NB == self.nb {
-            // Whole pixels: the tile's outputs are contiguous, packed 32 bytes at a time.
+            // Whole pixels: the tile's outputs are contiguous, packed 32 bytes at a time. The
+            // tile's vector count is a constant, so these loops unroll into straight stores.
             let q = q.as_flattened();
             let base = p0 * self.cout;
-            let mut j = 0;
-            while j < q.len() {
-                let v = match q.len() - j {
-                    4.. => self.out.pack4(q[j], q[j + 1], q[j + 2], q[j + 3]),
-                    3 => self.out.pack4(q[j], q[j + 1], q[j + 2], q[j + 2]),
-                    2 => self.out.pack4(q[j], q[j + 1], q[j], q[j + 1]),
-                    _ => self.out.pack4(q[j], q[j], q[j], q[j]),
-                };
-                let m = (q.len() - j).min(4);
-                self.put(out, base + 8 * j, 8 * m, v);
-                j += m;
+            let (full, rest) = q.as_chunks::<4>();
+            for (i, c) in full.iter().enumerate() {
+                self.put(
+                    out,
+                    base + 32 * i,
+                    32,
+                    self.out.pack4(c[0], c[1], c[2], c[3]),
+                );
+            }
+            let at = base + 32 * full.len();
+            match *rest {
+                [a, b, c] => self.put(out, at, 24, self.out.pack4(a, b, c, c)),
+                [a, b] => self.put(out, at, 16, self.out.pack4(a, b, a, b)),
+                [a] => self.put(out, at, 8, self.out.pack4(a, a, a, a)),
+                _ => {}
             }
             return;
         }
@@ -549,6 +554,16 @@ impl Pw<'_> {
         match &self.res {
             None => store(out, at, n, v),
             Some(k) => {
+                if n == 32 {
+                    if let Some(Ok(d)) = out.get_mut(at..at + 32).map(<&mut [i8; 32]>::try_from) {
+                        // The skip input's 32 bytes, then the projection's.
+                        let (x, y): ([i8; 32], [i8; 32]) = (*d, v.into());
+                        let v =
+                            k.add32_of(ld128(&x, 0), ld128(&x, 16), ld128(&y, 0), ld128(&y, 16));
+                        store_unaligned_m256i(d, v);
+                        return;
+                    }
+                }
                 let a = out.get(at..(at + 32).min(out.len())).unwrap_or(&[]);
                 let v = k.add32_onto(a, v);
                 store(out, at, n, v);
