@@ -16,6 +16,8 @@
 //! - **projection + residual add**: a pointwise layer whose output only feeds the in-place add
 //!   onto a skip input is run with the add applied to each packed 32-byte piece before it is
 //!   stored (over the skip input), so the projection is never written nor re-read;
+//! - **residual add**: a lane holds an output, its pair the two input bytes, against the pair of
+//!   the add's integer factors (one `vpmaddwd` per eight sums, then one rounding shift);
 //! - **stem** (the one-channel `u8` image, four output channels): a lane holds an output pixel,
 //!   its pair two taps; the four channel vectors are transposed into `h × w × 4` bytes.
 //!
@@ -224,7 +226,7 @@ pub fn pointwise_add(
     layer: &Layer<'_>,
     q: &ops::AddQuant,
 ) -> Option<Result<Shape, KernelError>> {
-    let k = AddV::new(q)?;
+    let k = AddV::new(q);
     if acc.len() != s.h.checked_mul(s.w)?.checked_mul(cout)? {
         return Some(Err(KernelError));
     }
@@ -1002,77 +1004,45 @@ fn stage_image(
 // ------------------------------------------------------------------------------------------
 // Residual add.
 
-/// [`ops::AddQuant`] on eight lanes. Each input's rescale `requantize((x − z)·2²⁰, m)` is
-/// computed as `((|x − z|·mant >> (s − 20)) + 1) >> 1` with its sign, exact because `s ≥ 30`
-/// (every `M ≤ 1/2`, as an exporter's `s / (2 s_max)` is) keeps it below `2²⁹`: no clamp and no
-/// saturation in the sum; the output multiplier must be below 1/4.
+/// [`ops::AddQuant`] on eight lanes: the inputs' bytes interleaved and sign-extended are
+/// `(x, y)` pairs, so one `vpmaddwd` against `(a_k, b_k)` gives `x·a_k + y·b_k` exactly (at most
+/// `2²³` in magnitude), the zero points are one folded constant, and the sum is rounded once by
+/// its shift, half away from zero, as [`super::quant::shift_round`]. Every add is covered.
 struct AddV {
-    za: m256i,
-    zb: m256i,
-    ma: m256i,
-    mb: m256i,
-    /// `2^(s − 20)`, the rounding term of each rescale.
-    ra: m256i,
-    rb: m256i,
-    /// `s − 20 + 1`.
-    sa: m128i,
-    sb: m128i,
-    rq: RqV,
+    /// `(a_k, b_k)` as the `i16` pair of each lane.
+    k: m256i,
+    /// `−(z_a·a_k + z_b·b_k)`.
+    c0: m256i,
+    /// `2^(shift − 1)` (0 for shift 0).
+    half: m256i,
+    sh: m128i,
     out: Out,
 }
 
 impl AddV {
-    fn new(q: &ops::AddQuant) -> Option<Self> {
-        let (sa, sb, so) = (s_of(q.a_mult), s_of(q.b_mult), s_of(q.out_mult));
-        if sa < 30 || sb < 30 || so < 32 {
-            return None;
-        }
-        let m = q.out_mult.mantissa;
-        Some(Self {
-            za: set_splat_i32_m256i(i32::from(q.a_zp)),
-            zb: set_splat_i32_m256i(i32::from(q.b_zp)),
-            ma: set_splat_i32_m256i(q.a_mult.mantissa),
-            mb: set_splat_i32_m256i(q.b_mult.mantissa),
-            ra: set_splat_i64_m256i(1 << (sa - 20)),
-            rb: set_splat_i64_m256i(1 << (sb - 20)),
-            sa: m128i::from([i64::from(sa - 20 + 1), 0]),
-            sb: m128i::from([i64::from(sb - 20 + 1), 0]),
-            rq: RqV {
-                fb: zeroed_m256i(),
-                mant: set_splat_i32_m256i(m),
-                mant_sw: set_splat_i32_m256i(m),
-                rnd: set_splat_i32_m256i(1 << (so - 32)),
-                sh1: set_splat_i32_m256i(so - 32 + 1),
-            },
+    fn new(q: &ops::AddQuant) -> Self {
+        let (ak, bk) = (i32::from(q.a_k), i32::from(q.b_k));
+        let s = q.shift.min(super::quant::MAX_ADD_SHIFT);
+        Self {
+            k: set_splat_i32_m256i(pair(ak, bk)),
+            c0: set_splat_i32_m256i(-(i32::from(q.a_zp) * ak + i32::from(q.b_zp) * bk)),
+            half: set_splat_i32_m256i((1 << s) >> 1),
+            sh: m128i::from([i64::from(s), 0]),
             out: Out {
                 zp: set_splat_i16_m256i(i16::from(q.out.zero_point)),
                 lo: set_splat_i8_m256i(q.out.lo),
                 hi: set_splat_i8_m256i(q.out.hi),
             },
-        })
+        }
     }
 
-    /// `requantize((x − z)·2²⁰, m)` of eight int8 values (the low eight bytes of `x`).
+    /// Eight sums, rounded, from sixteen bytes `x0 y0 x1 y1 … x7 y7`.
     #[inline(always)]
-    fn rescale(x: m128i, z: m256i, mant: m256i, rnd: m256i, s: m128i) -> m256i {
-        let d = sub_i32_m256i(convert_to_i32_m256i_from_lower8_i8_m128i(x), z);
-        let ad = abs_i32_m256i(d);
-        let qe = mul_u64_low_bits_m256i(ad, mant);
-        let qo = mul_u64_low_bits_m256i(shr_imm_u64_m256i::<32>(ad), mant);
-        let qe = shr_all_u64_m256i(add_i64_m256i(qe, rnd), s);
-        let qo = shr_all_u64_m256i(add_i64_m256i(qo, rnd), s);
-        let q = blend_imm_i32_m256i::<0b1010_1010>(qe, shl_imm_u64_m256i::<32>(qo));
-        sign_apply_i32_m256i(q, d)
-    }
-
-    /// Sixteen outputs from sixteen bytes of each input.
-    #[inline(always)]
-    fn sum8(&self, x: m128i, y: m128i) -> m256i {
-        let s = add_i32_m256i(
-            Self::rescale(x, self.za, self.ma, self.ra, self.sa),
-            Self::rescale(y, self.zb, self.mb, self.rb, self.sb),
-        );
-        rq(s, &self.rq)
+    fn sum8(&self, xy: m128i) -> m256i {
+        let p = convert_to_i16_m256i_from_i8_m128i(xy);
+        let acc = add_i32_m256i(mul_i16_horizontal_add_m256i(p, self.k), self.c0);
+        let q = shr_all_u32_m256i(add_i32_m256i(abs_i32_m256i(acc), self.half), self.sh);
+        sign_apply_i32_m256i(q, acc)
     }
 
     /// 32 outputs of `x[..32] + y[..32]`.
@@ -1098,27 +1068,21 @@ impl AddV {
 
     #[inline(always)]
     fn add32_of(&self, x0: m128i, x1: m128i, y0: m128i, y1: m128i) -> m256i {
-        let h = |v: m128i| byte_shr_imm_u128_m128i::<8>(v);
         self.out.pack4(
-            self.sum8(x0, y0),
-            self.sum8(h(x0), h(y0)),
-            self.sum8(x1, y1),
-            self.sum8(h(x1), h(y1)),
+            self.sum8(unpack_low_i8_m128i(x0, y0)),
+            self.sum8(unpack_high_i8_m128i(x0, y0)),
+            self.sum8(unpack_low_i8_m128i(x1, y1)),
+            self.sum8(unpack_high_i8_m128i(x1, y1)),
         )
     }
 }
 
-/// [`ops::add`] with AVX2; `None` when the multipliers are outside [`AddV`]'s range.
-pub fn add(
-    a: &[i8],
-    b: &[i8],
-    out: &mut [i8],
-    q: &ops::AddQuant,
-) -> Option<Result<(), KernelError>> {
+/// [`ops::add`] with AVX2 (every add).
+pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     if a.len() != b.len() || a.len() != out.len() {
-        return Some(Err(KernelError));
+        return Err(KernelError);
     }
-    let k = AddV::new(q)?;
+    let k = AddV::new(q);
     let n = a.len();
     let mut i = 0;
     while i + 32 <= n {
@@ -1131,15 +1095,15 @@ pub fn add(
         tb[..n - i].copy_from_slice(&b[i..]);
         store(out, i, n - i, k.add32(&ta, &tb));
     }
-    Some(Ok(()))
+    Ok(())
 }
 
-/// [`ops::add_in_place`] with AVX2; `None` as [`add`].
-pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Option<Result<(), KernelError>> {
+/// [`ops::add_in_place`] with AVX2 (every add).
+pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     if a.len() != b.len() {
-        return Some(Err(KernelError));
+        return Err(KernelError);
     }
-    let k = AddV::new(q)?;
+    let k = AddV::new(q);
     let n = a.len();
     let mut i = 0;
     while i + 32 <= n {
@@ -1154,7 +1118,7 @@ pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Option<Result<
         let v = k.add32(&ta, &tb);
         store(a, i, n - i, v);
     }
-    Some(Ok(()))
+    Ok(())
 }
 
 // ------------------------------------------------------------------------------------------

@@ -797,24 +797,20 @@ pub fn pointwise_add(
     None
 }
 
-/// [`ops::add`], fast: [`wide::add`] (two 256-entry tables of the rescaled inputs; on every
-/// target, the Cortex-M7 included).
+/// [`ops::add`], fast: the AVX2 kernel on x86-64, else [`wide::add`] (on every other target,
+/// the Cortex-M7 included).
 pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    if let Some(r) = super::avx2::add(a, b, out, q) {
-        return r;
-    }
-    // The tabulated add is scalar code, the register-lean kernel on every target.
+    return super::avx2::add(a, b, out, q);
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     wide::add(a, b, out, q)
 }
 
-/// [`ops::add_in_place`], fast: [`wide::add_in_place`] (on every target).
+/// [`ops::add_in_place`], fast: as [`add`].
 pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    if let Some(r) = super::avx2::add_in_place(a, b, q) {
-        return r;
-    }
-    // The tabulated add is scalar code, the register-lean kernel on every target.
+    return super::avx2::add_in_place(a, b, q);
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     wide::add_in_place(a, b, q)
 }
 

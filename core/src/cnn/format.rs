@@ -17,13 +17,13 @@
 //! guidance, running every model it accepts with both kernel sets.
 
 use super::ops::{AddQuant, Channels, Layer, OutQuant};
-use super::quant::Multiplier;
+use super::quant;
 use super::Error;
 
 /// First four bytes of every blob.
 pub const MAGIC: [u8; 4] = *b"IVQM";
 /// The format version this runtime reads.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 /// Bytes of the trailing checksum.
 pub const CHECKSUM_BYTES: usize = 8;
 /// Entries of the sigmoid table.
@@ -153,9 +153,9 @@ impl<'a> Reader<'a> {
     pub(crate) fn u32(&mut self) -> Result<u32, Error> {
         Ok(self.varint(32)? as u32)
     }
-    fn i32(&mut self) -> Result<i32, Error> {
-        let z = self.u32()?;
-        Ok(((z >> 1) as i32) ^ -((z & 1) as i32))
+    fn i16(&mut self) -> Result<i16, Error> {
+        let z = self.u16()?;
+        Ok(((z >> 1) as i16) ^ -((z & 1) as i16))
     }
     /// A byte string: varint length (< 2³²) then the bytes, borrowed.
     fn bytes(&mut self) -> Result<&'a [u8], Error> {
@@ -172,11 +172,6 @@ impl<'a> Reader<'a> {
             return Err(Error::Malformed("activation clamp lo > hi"));
         }
         Ok(q)
-    }
-    fn multiplier(&mut self) -> Result<Multiplier, Error> {
-        let m = self.i32()?;
-        let s = self.i8()?;
-        Multiplier::new(m, s).ok_or(Error::Malformed("multiplier out of range"))
     }
     /// `input: u8 · stride: u8 · cout: u16 · in_zp: i8 · out: OutQuant · weights: bytes ·
     /// channels: bytes` (the channel table is checked once the shapes are known).
@@ -292,9 +287,12 @@ pub(crate) fn next_op<'a>(r: &mut Reader<'a>) -> Result<Op<'a>, Error> {
             let b = r.u8()?;
             let a_zp = r.i8()?;
             let b_zp = r.i8()?;
-            let a_mult = r.multiplier()?;
-            let b_mult = r.multiplier()?;
-            let out_mult = r.multiplier()?;
+            let a_k = r.i16()?;
+            let b_k = r.i16()?;
+            let shift = r.u8()?;
+            if shift > quant::MAX_ADD_SHIFT {
+                return Err(Error::Malformed("add shift above 30"));
+            }
             let out = r.out_quant()?;
             Op::Add {
                 a,
@@ -302,9 +300,9 @@ pub(crate) fn next_op<'a>(r: &mut Reader<'a>) -> Result<Op<'a>, Error> {
                 quant: AddQuant {
                     a_zp,
                     b_zp,
-                    a_mult,
-                    b_mult,
-                    out_mult,
+                    a_k,
+                    b_k,
+                    shift,
                     out,
                 },
             }

@@ -10,7 +10,8 @@
 //! Arithmetic (see [`ops`] and [`quant`]): per-output-channel symmetric int8 weights, int8
 //! activations with zero points, `i32` accumulation, requantisation by a Q31 multiplier and shift
 //! with **one rounding, half away from zero**; fused ReLU/ReLU6 as clamps; the residual addition
-//! rescales both inputs (TFLite's 20-bit left shift); the head is a 256-entry sigmoid table. No
+//! scales both inputs by integer factors and rounds their exact sum once, by a shift, by the
+//! same rule; the head is a 256-entry sigmoid table. No
 //! float is touched at inference, so the costmap is bit-identical on every target.
 //!
 //! Invariants: tensor 0 is the `u8` image (zero point 0, scale 1/255, the interchange convention
@@ -100,7 +101,8 @@ impl core::fmt::Display for Error {
             Self::BadMagic => write!(f, "not an ivslam model (magic is not IVQM)"),
             Self::UnsupportedVersion(v) => write!(
                 f,
-                "model format version {v} is not supported (this runtime reads {})",
+                "model format version {v} is not supported (this runtime reads {}; re-export \
+                 the model from its ONNX file)",
                 format::VERSION
             ),
             Self::BadChecksum => write!(f, "model checksum mismatch (corrupted blob)"),

@@ -325,27 +325,26 @@ pub fn pointwise(
     Ok(os)
 }
 
-/// Left shift applied to both inputs of [`add`] before rescaling (TFLite's choice: 20 bits keep
-/// the rescaled int8 differences exact to ~2⁻¹² while `255 · 2²⁰` fits an `i32` with room).
-pub const ADD_LEFT_SHIFT: u32 = 20;
-
 /// Quantisation of an elementwise addition `out = a + b` (the residual connection).
 ///
-/// With `s_max = max(s_a, s_b)`: `a_mult = s_a / (2 s_max)`, `b_mult = s_b / (2 s_max)`,
-/// `out_mult = 2 s_max / (2^ADD_LEFT_SHIFT · s_out)`. Then
-/// `out = clamp(rq(rq((a − z_a)·2^L, a_mult) + rq((b − z_b)·2^L, b_mult), out_mult) + z_out)`.
+/// Both inputs are rescaled to the output by integer factors over one power of two, summed
+/// exactly, and rounded once (half away from zero, [`quant::shift_round`]):
+/// `out = clamp(shift_round((a − z_a)·a_k + (b − z_b)·b_k, shift) + z_out, lo, hi)`, with
+/// `a_k ≈ 2^shift · s_a / s_out` and `b_k ≈ 2^shift · s_b / s_out` (the exporter takes the largest
+/// `shift` that keeps both in `i16`, so the larger factor carries 15 significant bits). The sum
+/// is below `2 · 255 · 2¹⁵ < 2²⁴` in magnitude for any factors.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct AddQuant {
     /// Zero point of `a`.
     pub a_zp: i8,
     /// Zero point of `b`.
     pub b_zp: i8,
-    /// Rescale of `a` (≤ 1/2).
-    pub a_mult: Multiplier,
-    /// Rescale of `b` (≤ 1/2).
-    pub b_mult: Multiplier,
-    /// Rescale to the output.
-    pub out_mult: Multiplier,
+    /// Integer rescale of `a`.
+    pub a_k: i16,
+    /// Integer rescale of `b`.
+    pub b_k: i16,
+    /// Right shift of the sum, at most [`quant::MAX_ADD_SHIFT`].
+    pub shift: u8,
     /// Output quantisation.
     pub out: OutQuant,
 }
@@ -370,10 +369,10 @@ pub fn add_in_place(a: &mut [i8], b: &[i8], q: &AddQuant) -> Result<(), KernelEr
 
 #[inline(always)]
 pub(crate) fn add_one(x: i8, y: i8, q: &AddQuant) -> i8 {
-    let xa = (i32::from(x) - i32::from(q.a_zp)) << ADD_LEFT_SHIFT;
-    let ya = (i32::from(y) - i32::from(q.b_zp)) << ADD_LEFT_SHIFT;
-    let sum = quant::requantize(xa, q.a_mult).saturating_add(quant::requantize(ya, q.b_mult));
-    quant::to_i8(sum, q.out_mult, q.out.zero_point, q.out.lo, q.out.hi)
+    let acc = (i32::from(x) - i32::from(q.a_zp)) * i32::from(q.a_k)
+        + (i32::from(y) - i32::from(q.b_zp)) * i32::from(q.b_k);
+    let v = quant::shift_round(acc, q.shift) + i32::from(q.out.zero_point);
+    v.clamp(i32::from(q.out.lo), i32::from(q.out.hi)) as i8
 }
 
 /// The output head: a 256-entry table from the int8 logit to the `u8` cost (the sigmoid,

@@ -105,6 +105,24 @@ pub fn requantize(x: i32, m: Multiplier) -> i32 {
     }
 }
 
+/// Largest right shift of [`shift_round`] (the residual add's `shift`).
+pub const MAX_ADD_SHIFT: u8 = 30;
+
+/// `round(x / 2^s)`, half away from zero: [`requantize`] by the multiplier `2^-s` exactly
+/// (mantissa `2³⁰`, exponent `1 − s`), without the multiply. `s ≤` [`MAX_ADD_SHIFT`]; `|x| < 2³¹`
+/// minus `2^(s−1)` (the residual add's sums are below `2²⁵`), so nothing overflows.
+#[inline(always)]
+pub fn shift_round(x: i32, s: u8) -> i32 {
+    let s = u32::from(s.min(MAX_ADD_SHIFT));
+    let half = (1u32 << s) >> 1;
+    let q = (x.unsigned_abs().saturating_add(half) >> s) as i32;
+    if x < 0 {
+        q.wrapping_neg()
+    } else {
+        q
+    }
+}
+
 /// Requantises an accumulator to an int8 activation: `clamp(requantize(acc) + zp, lo, hi)`.
 #[inline(always)]
 pub fn to_i8(acc: i32, m: Multiplier, zero_point: i8, lo: i8, hi: i8) -> i8 {
@@ -190,7 +208,45 @@ mod tests {
         }
     }
 
+    #[test]
+    fn shift_round_is_requantize_by_a_power_of_two() {
+        for s in 0..=MAX_ADD_SHIFT {
+            let m = Multiplier::new(1 << 30, 1 - s as i8).unwrap();
+            let h = 1i32 << s.max(1);
+            for x in [
+                0,
+                1,
+                -1,
+                2,
+                -2,
+                3,
+                -3,
+                h / 2,
+                -h / 2,
+                h / 2 - 1,
+                1 - h / 2,
+                h,
+                -h,
+                1 << 24,
+                -(1 << 24),
+                (1 << 25) - 1,
+                1 - (1 << 25),
+            ] {
+                assert_eq!(shift_round(x, s), requantize(x, m), "x={x} s={s}");
+            }
+        }
+        assert_eq!(shift_round(5, 1), 3);
+        assert_eq!(shift_round(-5, 1), -3);
+        assert_eq!(shift_round(-7, 0), -7);
+    }
+
     proptest! {
+        #[test]
+        fn shift_round_equals_requantize(x in -(1i32 << 25)..(1i32 << 25), s in 0..=MAX_ADD_SHIFT) {
+            let m = Multiplier::new(1 << 30, 1 - s as i8).unwrap();
+            prop_assert_eq!(shift_round(x, s), requantize(x, m));
+        }
+
         #[test]
         fn fast_path_equals_formula(x in any::<i32>(), mantissa in MIN_MANTISSA..=i32::MAX, shift in MIN_SHIFT..=MAX_SHIFT) {
             let m = Multiplier::new(mantissa, shift).unwrap();

@@ -33,8 +33,8 @@ impl Enc {
     fn i8(&mut self, v: i8) -> &mut Self {
         self.u8(v as u8)
     }
-    fn i32(&mut self, v: i32) -> &mut Self {
-        self.varint(u64::from(((v << 1) ^ (v >> 31)) as u32))
+    fn i16(&mut self, v: i16) -> &mut Self {
+        self.varint(u64::from(((v << 1) ^ (v >> 15)) as u16))
     }
     fn bytes(&mut self, b: &[u8]) -> &mut Self {
         self.varint(b.len() as u64);
@@ -69,9 +69,6 @@ pub(crate) fn encode(h: u16, w: u16, ops: &[OpSpec]) -> Vec<u8> {
         .varint(u64::from(h))
         .varint(u64::from(w))
         .varint(ops.len() as u64);
-    let mult = |e: &mut Enc, m: Multiplier| {
-        e.i32(m.mantissa).i8(m.shift);
-    };
     let outq = |e: &mut Enc, q: OutQuant| {
         e.i8(q.zero_point).i8(q.lo).i8(q.hi);
     };
@@ -91,10 +88,10 @@ pub(crate) fn encode(h: u16, w: u16, ops: &[OpSpec]) -> Vec<u8> {
                     .u8(*a)
                     .u8(*b)
                     .i8(q.a_zp)
-                    .i8(q.b_zp);
-                mult(&mut e, q.a_mult);
-                mult(&mut e, q.b_mult);
-                mult(&mut e, q.out_mult);
+                    .i8(q.b_zp)
+                    .i16(q.a_k)
+                    .i16(q.b_k)
+                    .u8(q.shift);
                 outq(&mut e, q.out);
             }
             OpSpec::Sigmoid(t, table) => {
@@ -224,15 +221,29 @@ fn sigmoid_table() -> Vec<u8> {
         .collect()
 }
 
+/// An exporter's residual add: factors near `2^shift` (scales within 4× of the output's).
 fn add_quant(rng: &mut Rng, a_zp: i8, b_zp: i8) -> AddQuant {
-    let m = |x: f64| Multiplier::from_f64(x).unwrap();
-    let ra = 0.3 + 0.2 * f64::from(rng.next_f32());
+    let shift = 12 + rng.below(4) as u8;
+    let k = |rng: &mut Rng| (rng.below(1 << shift) + (1 << (shift - 1))) as i16;
     AddQuant {
         a_zp,
         b_zp,
-        a_mult: m(ra),
-        b_mult: m(0.5),
-        out_mult: m(1.0 / f64::from(1u32 << 20) * 1.3),
+        a_k: k(rng),
+        b_k: k(rng),
+        shift,
+        out: rand_out(rng, false),
+    }
+}
+
+/// Any residual add the format admits: factors over all of `i16`, any shift.
+fn add_quant_any(rng: &mut Rng, a_zp: i8, b_zp: i8) -> AddQuant {
+    let k = |rng: &mut Rng| (rng.next_u64() >> 48) as u16 as i16;
+    AddQuant {
+        a_zp,
+        b_zp,
+        a_k: k(rng),
+        b_k: k(rng),
+        shift: rng.below(u32::from(quant::MAX_ADD_SHIFT) + 1) as u8,
         out: rand_out(rng, false),
     }
 }
@@ -379,16 +390,71 @@ fn conv_reference_matches_hand_computation() {
     assert!(ops::pointwise(&[0i8; 3], Shape::new(1, 1, 3), &mut [0i8; 1], 2, &layer).is_err());
 }
 
+/// Every pair of input bytes through every add kernel, at shifts where exact ties are common
+/// (factors ±1, ±3 at shift 1, …), against the definition evaluated on `i64`: one rounding, half
+/// away from zero, then the zero point and the clamp.
+#[test]
+fn add_kernels_round_ties_away_from_zero() {
+    // (a_k, b_k, shift) and [a_zp, b_zp, zp, lo, hi].
+    let cases: [((i16, i16, u8), [i8; 5]); 7] = [
+        ((1, 1, 1), [0, 0, 0, -128, 127]),
+        ((3, -1, 1), [5, -7, 3, -128, 127]),
+        ((-5, 7, 2), [-128, 127, -20, -100, 90]),
+        ((1, 1, 0), [0, 0, 0, -128, 127]),
+        ((16384, 8192, 14), [10, -20, -3, -128, 127]),
+        ((-32768, 32767, 23), [1, -1, 100, -128, 127]),
+        ((12345, -23456, 30), [-128, 127, -128, -128, 127]),
+    ];
+    let xs: Vec<i8> = (0..65536u32).map(|i| (i & 255) as u8 as i8).collect();
+    let ys: Vec<i8> = (0..65536u32).map(|i| (i >> 8) as u8 as i8).collect();
+    for ((a_k, b_k, shift), [a_zp, b_zp, zp, lo, hi]) in cases {
+        let q = AddQuant {
+            a_zp,
+            b_zp,
+            a_k,
+            b_k,
+            shift,
+            out: OutQuant {
+                zero_point: zp,
+                lo,
+                hi,
+            },
+        };
+        let want: Vec<i8> = xs
+            .iter()
+            .zip(&ys)
+            .map(|(&x, &y)| {
+                let acc = (i64::from(x) - i64::from(a_zp)) * i64::from(a_k)
+                    + (i64::from(y) - i64::from(b_zp)) * i64::from(b_k);
+                let half = (1i64 << shift) >> 1;
+                let r = (acc.abs() + half) >> shift;
+                let r = if acc < 0 { -r } else { r };
+                (r + i64::from(zp)).clamp(i64::from(lo), i64::from(hi)) as i8
+            })
+            .collect();
+        let mut got = vec![0i8; xs.len()];
+        ops::add(&xs, &ys, &mut got, &q).unwrap();
+        assert_eq!(got, want, "reference, {q:?}");
+        wide::add(&xs, &ys, &mut got, &q).unwrap();
+        assert_eq!(got, want, "wide, {q:?}");
+        fast::add(&xs, &ys, &mut got, &q).unwrap();
+        assert_eq!(got, want, "fast, {q:?}");
+        let mut inplace = xs.clone();
+        fast::add_in_place(&mut inplace, &ys, &q).unwrap();
+        assert_eq!(inplace, want, "fast in place, {q:?}");
+    }
+}
+
 #[test]
 fn add_rescales_both_inputs() {
-    let m = |x: f64| Multiplier::from_f64(x).unwrap();
-    // s_a = 0.1, s_b = 0.05, s_out = 0.1: out = a_real + b_real in units of 0.1.
+    // s_a = 0.1, s_b = 0.05, s_out = 0.1: out = a_real + b_real in units of 0.1, so
+    // a_k = 2^14 · 1 and b_k = 2^14 · 0.5.
     let q = AddQuant {
         a_zp: 10,
         b_zp: -20,
-        a_mult: m(0.1 / 0.2),
-        b_mult: m(0.05 / 0.2),
-        out_mult: m(0.2 / (f64::from(1u32 << 20) * 0.1)),
+        a_k: 1 << 14,
+        b_k: 1 << 13,
+        shift: 14,
         out: OutQuant {
             zero_point: 0,
             lo: -128,
@@ -875,10 +941,11 @@ proptest! {
         let (xa, xb) = (&src[..len], rand_bytes(&mut rng, len));
         let xb: Vec<i8> = xb.into_iter().map(|v| v as i8).collect();
         let bz = (rng.below(256) as i32 - 128) as i8;
-        let mut q = add_quant(&mut rng, zp, bz);
-        if big == 2 {
-            q.out_mult = Multiplier::from_f64(0.3 + f64::from(rng.next_f32())).unwrap();
-        }
+        let q = if big == 2 {
+            add_quant_any(&mut rng, zp, bz)
+        } else {
+            add_quant(&mut rng, zp, bz)
+        };
         let (mut a, mut b) = (vec![0i8; len], vec![0i8; len]);
         ops::add(xa, &xb, &mut a, &q).unwrap();
         wide::add(xa, &xb, &mut b, &q).unwrap();
@@ -981,21 +1048,18 @@ proptest! {
         let xa: Vec<i8> = rand_bytes(&mut rng, len).into_iter().map(|v| v as i8).collect();
         let xb: Vec<i8> = rand_bytes(&mut rng, len).into_iter().map(|v| v as i8).collect();
         let bz = (rng.below(256) as i32 - 128) as i8;
-        let mut q = add_quant(&mut rng, zp, bz);
-        if big == 2 {
-            q.out_mult = Multiplier::from_f64(0.3 + f64::from(rng.next_f32())).unwrap();
-        }
+        let q = if big == 2 {
+            add_quant_any(&mut rng, zp, bz)
+        } else {
+            add_quant(&mut rng, zp, bz)
+        };
         let (mut a, mut b) = (vec![0i8; len], vec![0i8; len]);
         ops::add(&xa, &xb, &mut a, &q).unwrap();
-        match avx2::add(&xa, &xb, &mut b, &q) {
-            Some(r) => { r.unwrap(); prop_assert_eq!(&a, &b); }
-            None => prop_assert!(big == 2, "declined an exporter's add"),
-        }
+        avx2::add(&xa, &xb, &mut b, &q).unwrap();
+        prop_assert_eq!(&a, &b);
         let mut c = xa.clone();
-        if let Some(r) = avx2::add_in_place(&mut c, &xb, &q) {
-            r.unwrap();
-            prop_assert_eq!(&a, &c);
-        }
+        avx2::add_in_place(&mut c, &xb, &q).unwrap();
+        prop_assert_eq!(&a, &c);
     }
 
     /// Random bytes never panic the parser.
@@ -1053,8 +1117,11 @@ fn format_errors_are_clear() {
     assert_eq!(Model::parse(&[]).unwrap_err(), Error::BadMagic);
 
     let mut b = good.clone();
-    b[4] = 2;
-    assert_eq!(Model::parse(&b).unwrap_err(), Error::UnsupportedVersion(2));
+    b[4] = 3;
+    assert_eq!(Model::parse(&b).unwrap_err(), Error::UnsupportedVersion(3));
+    // Version 1 blobs (three-rounding residual adds) are refused, not misread.
+    b[4] = 1;
+    assert_eq!(Model::parse(&b).unwrap_err(), Error::UnsupportedVersion(1));
 
     let mut b = good.clone();
     let n = b.len();
@@ -1071,7 +1138,11 @@ fn format_errors_are_clear() {
     // Unknown op tag.
     let mut e = Enc::default();
     e.0.extend_from_slice(&format::MAGIC);
-    e.varint(1).varint(8).varint(8).varint(1).varint(9);
+    e.varint(u64::from(format::VERSION))
+        .varint(8)
+        .varint(8)
+        .varint(1)
+        .varint(9);
     let c = format::checksum(&e.0);
     e.0.extend_from_slice(&c.to_le_bytes());
     assert_eq!(Model::parse(&e.0).unwrap_err(), Error::UnknownOp(9));
@@ -1206,7 +1277,7 @@ fn golden_bytes() {
     let blob = encode(4, 300, &[OpSpec::Conv(conv), OpSpec::Sigmoid(1, table)]);
     let mut expect: Vec<u8> = vec![
         b'I', b'V', b'Q', b'M', // magic
-        0x01, // version 1
+        0x02, // version 2
         0x04, // height 4
         0xac, 0x02, // width 300 (varint)
         0x02, // two ops

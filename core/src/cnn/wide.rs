@@ -502,17 +502,15 @@ fn split_row(row: &[u8], st: usize, ow: usize, t: &mut [[u8; MAX_STEM_ROW]; 3]) 
     t0[1..ow].copy_from_slice(&t2[..ow - 1]);
 }
 
-/// [`ops::add`] on wide SIMD: both input rescales are functions of one byte, tabulated per call
-/// (256 entries each, computed by [`super::quant::requantize`] itself), then the output
-/// requantisation runs branchless over the row.
-// Not inlined: its two tables (2 KiB) then never share a frame with a conv's buffers.
-#[inline(never)]
+/// [`ops::add`], branchless scalar code (the register-lean kernel on every target): per element
+/// two multiply-accumulates and one rounding shift (on ARM: two `mla`, an `add` with a shifted
+/// operand, an `asr`).
 pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     if a.len() != b.len() || a.len() != out.len() {
         return Err(KernelError);
     }
     let k = AddK::new(q);
-    if k.hi {
+    if k.s > 0 {
         for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
             *o = k.one::<true>(x, y);
         }
@@ -524,15 +522,13 @@ pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), 
     Ok(())
 }
 
-/// [`ops::add_in_place`] on wide SIMD.
-// Not inlined: its two tables (2 KiB) then never share a frame with a conv's buffers.
-#[inline(never)]
+/// [`ops::add_in_place`], as [`add`].
 pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), KernelError> {
     if a.len() != b.len() {
         return Err(KernelError);
     }
     let k = AddK::new(q);
-    if k.hi {
+    if k.s > 0 {
         for (x, &y) in a.iter_mut().zip(b) {
             *x = k.one::<true>(*x, y);
         }
@@ -544,51 +540,52 @@ pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), Ker
     Ok(())
 }
 
-/// [`ops::AddQuant`] tabulated: `ta[x as u8] = requantize((x − z_a) · 2^L, a_mult)`, same for `b`.
+/// [`ops::AddQuant`] prepared. With `acc = (x − z_a)·a_k + (y − z_b)·b_k` (the zero points
+/// folded into `c0`), [`super::quant::shift_round`] is `⌊(acc + 2^(s−1) − [acc < 0]) / 2^s⌋` for
+/// `s > 0` (an arithmetic shift; the `− 1` for negative sums turns half-up into half away from
+/// zero) and `acc` itself for `s = 0`. The output zero point rides in the rounding constant as
+/// `zp · 2^s` (a multiple of `2^s`, so the floor is unchanged) where that cannot overflow.
 struct AddK {
-    ta: [i32; 256],
-    tb: [i32; 256],
-    mant: u32,
-    /// `s − 32` when `hi`, else `s`, of the output multiplier.
-    sh: u32,
-    hi: bool,
+    ak: i32,
+    bk: i32,
+    c0: i32,
+    /// `2^(s−1)`, plus `zp · 2^s` when folded.
+    half_zp: i32,
+    /// The zero point when not folded, else 0.
     zp: i32,
+    s: u32,
     lo: i32,
     up: i32,
 }
 
 impl AddK {
     fn new(q: &ops::AddQuant) -> Self {
-        let mut k = Self {
-            ta: [0; 256],
-            tb: [0; 256],
-            mant: q.out_mult.mantissa as u32,
-            sh: s_of(q.out_mult),
-            hi: s_of(q.out_mult) >= 32,
-            zp: i32::from(q.out.zero_point),
+        let (ak, bk) = (i32::from(q.a_k), i32::from(q.b_k));
+        let s = u32::from(q.shift.min(super::quant::MAX_ADD_SHIFT));
+        let zp = i32::from(q.out.zero_point);
+        // |acc| < 2²⁴, 2^(s−1) ≤ 2²⁹ and, folded (s ≤ 22), |zp · 2^s| ≤ 2²⁹: no overflow.
+        let fold = s <= 22;
+        Self {
+            ak,
+            bk,
+            c0: -(i32::from(q.a_zp) * ak + i32::from(q.b_zp) * bk),
+            half_zp: ((1 << s) >> 1) + if fold { zp << s } else { 0 },
+            zp: if fold { 0 } else { zp },
+            s,
             lo: i32::from(q.out.lo),
             up: i32::from(q.out.hi),
-        };
-        if k.hi {
-            k.sh -= 32;
         }
-        for v in 0..=255u8 {
-            let x = i32::from(v as i8);
-            let xa = (x - i32::from(q.a_zp)) << ops::ADD_LEFT_SHIFT;
-            let xb = (x - i32::from(q.b_zp)) << ops::ADD_LEFT_SHIFT;
-            k.ta[usize::from(v)] = super::quant::requantize(xa, q.a_mult);
-            k.tb[usize::from(v)] = super::quant::requantize(xb, q.b_mult);
-        }
-        k
     }
+
     #[inline(always)]
-    fn one<const HI: bool>(&self, x: i8, y: i8) -> i8 {
-        let sum = self.ta[usize::from(x as u8)].saturating_add(self.tb[usize::from(y as u8)]);
-        let v = if HI {
-            rq_hi(sum, self.mant, self.sh).saturating_add(self.zp)
+    fn one<const ROUND: bool>(&self, x: i8, y: i8) -> i8 {
+        let acc = i32::from(x) * self.ak + (i32::from(y) * self.bk + self.c0);
+        let t = if ROUND {
+            acc + self.half_zp + (acc >> 31)
         } else {
-            rq_any(sum, self.mant, self.sh).saturating_add(self.zp)
+            acc + self.half_zp
         };
+        let v = (t >> self.s) + self.zp;
         v.max(self.lo).min(self.up) as i8
     }
 }

@@ -19,15 +19,6 @@ pub struct WireOut {
     pub hi: i8,
 }
 
-/// A Q31 multiplier.
-#[derive(Serialize, Clone, Copy, Debug, PartialEq, Eq)]
-pub struct WireMult {
-    /// Mantissa in [2^30, 2^31) (zigzag varint on the wire).
-    pub mantissa: i32,
-    /// Exponent.
-    pub shift: i8,
-}
-
 /// A weighted layer.
 #[derive(Serialize, Clone, Debug, PartialEq, Eq)]
 pub struct WireConv {
@@ -58,12 +49,12 @@ pub struct WireAdd {
     pub a_zp: i8,
     /// Zero point of b.
     pub b_zp: i8,
-    /// Rescale of a.
-    pub a_mult: WireMult,
-    /// Rescale of b.
-    pub b_mult: WireMult,
-    /// Rescale to the output.
-    pub out_mult: WireMult,
+    /// Integer rescale of a (`≈ 2^shift · s_a / s_out`; zigzag varint on the wire).
+    pub a_k: i16,
+    /// Integer rescale of b.
+    pub b_k: i16,
+    /// Right shift of the sum (≤ 30), rounded half away from zero.
+    pub shift: u8,
     /// Output quantisation.
     pub out: WireOut,
 }
@@ -163,7 +154,7 @@ mod tests {
             ],
         };
         let mut expect: Vec<u8> = vec![
-            b'I', b'V', b'Q', b'M', 0x01, 0x04, 0xac, 0x02, 0x02, 0x00, 0x00, 0x02, 0x01, 0x00,
+            b'I', b'V', b'Q', b'M', 0x02, 0x04, 0xac, 0x02, 0x02, 0x00, 0x00, 0x02, 0x01, 0x00,
             0xfb, 0x80, 0x7f, 0x09, 1, 2, 3, 4, 5, 6, 7, 8, 0xff, 0x09, 0xd4, 0xfe, 0xff, 0xff,
             0x00, 0x00, 0x00, 0x40, 0xf9, 0x04, 0x01, 0x80, 0x02,
         ];

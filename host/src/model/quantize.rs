@@ -10,12 +10,10 @@
 //! - the head's table: `table[q + 128] = round(255 · σ(s · (q − z)))` for the logit's (s, z).
 
 use super::blob::{
-    channel_record, WireAdd, WireConv, WireModel, WireMult, WireOp, WireOut, WireSigmoid, MAGIC,
-    VERSION,
+    channel_record, WireAdd, WireConv, WireModel, WireOp, WireOut, WireSigmoid, MAGIC, VERSION,
 };
 use super::graph::{Act, ConvKind, Graph, Node};
 use anyhow::{bail, ensure, Context, Result};
-use ivslam_core::cnn::ops::ADD_LEFT_SHIFT;
 use ivslam_core::cnn::quant::Multiplier;
 
 /// Smallest activation range kept (a constant tensor still gets a usable scale).
@@ -78,11 +76,24 @@ fn mult(m: f64, what: &str) -> Result<Multiplier> {
         .with_context(|| format!("{what}: multiplier {m:e} out of the representable range"))
 }
 
-fn wmult(m: Multiplier) -> WireMult {
-    WireMult {
-        mantissa: m.mantissa,
-        shift: m.shift,
+/// The residual add's integer factors: `k = round(2^shift · r)` for the input-to-output scale
+/// ratios `ra`, `rb`, with the largest `shift ≤ 30` that keeps both in `i16` (so the larger
+/// carries 15 significant bits).
+pub fn add_factors(ra: f64, rb: f64, what: &str) -> Result<(i16, i16, u8)> {
+    if !(ra > 0.0 && rb > 0.0 && ra.is_finite() && rb.is_finite()) {
+        bail!("{what}: input/output scale ratios {ra:e}, {rb:e} are not positive and finite");
     }
+    for shift in (0..=ivslam_core::cnn::quant::MAX_ADD_SHIFT).rev() {
+        let p = f64::from(1u32 << shift);
+        let (ka, kb) = ((ra * p).round(), (rb * p).round());
+        if ka <= f64::from(i16::MAX) && kb <= f64::from(i16::MAX) {
+            return Ok((ka as i16, kb as i16, shift));
+        }
+    }
+    bail!(
+        "{what}: an input's scale is {:.0}× the output's, above the add's 32767",
+        ra.max(rb)
+    )
 }
 
 fn tensor_id(t: usize) -> Result<u8> {
@@ -198,16 +209,19 @@ pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Vec<u8>> {
             }
             Node::Add { a, b } => {
                 let (qa, qb) = (q[*a], q[*b]);
-                let smax = qa.scale.max(qb.scale);
-                let l = f64::from(1u32 << ADD_LEFT_SHIFT);
+                let (a_k, b_k, shift) = add_factors(
+                    qa.scale / out_q.scale,
+                    qb.scale / out_q.scale,
+                    &format!("add '{name}'"),
+                )?;
                 ops.push(WireOp::Add(WireAdd {
                     a: tensor_id(*a)?,
                     b: tensor_id(*b)?,
                     a_zp: qa.zero_point as i8,
                     b_zp: qb.zero_point as i8,
-                    a_mult: wmult(mult(qa.scale / (2.0 * smax), name)?),
-                    b_mult: wmult(mult(qb.scale / (2.0 * smax), name)?),
-                    out_mult: wmult(mult(2.0 * smax / (l * out_q.scale), name)?),
+                    a_k,
+                    b_k,
+                    shift,
                     out: out(Act::None),
                 }));
             }
@@ -239,4 +253,32 @@ pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Vec<u8>> {
         bail!("internal error: the core rejects the exported blob: {e}");
     }
     Ok(bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::add_factors;
+
+    #[test]
+    fn add_factors_keep_fifteen_bits_of_the_larger_ratio() {
+        // Equal scales: the largest shift with 2^shift ≤ 32767 is 14.
+        assert_eq!(add_factors(1.0, 1.0, "t").unwrap(), (16384, 16384, 14));
+        // s_a = 0.1, s_b = 0.05, s_out = 0.1.
+        assert_eq!(add_factors(1.0, 0.5, "t").unwrap(), (16384, 8192, 14));
+        for (ra, rb) in [(0.37, 1.9), (3.3, 0.01), (1e-3, 2e-3), (700.0, 1.0)] {
+            let (ka, kb, s) = add_factors(ra, rb, "t").unwrap();
+            let big = ka.max(kb);
+            assert!(big > 16383, "{ra} {rb}: {ka} {kb} {s}");
+            let p = f64::from(1u32 << s);
+            assert!((f64::from(ka) - ra * p).abs() <= 0.5);
+            assert!((f64::from(kb) - rb * p).abs() <= 0.5);
+        }
+        // Out of range or nonsense ratios are errors naming the op.
+        let e = add_factors(40000.0, 1.0, "add 'x'")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("add 'x'") && e.contains("32767"), "{e}");
+        assert!(add_factors(0.0, 1.0, "t").is_err());
+        assert!(add_factors(f64::NAN, 1.0, "t").is_err());
+    }
 }
