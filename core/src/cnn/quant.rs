@@ -110,7 +110,7 @@ pub const MAX_ADD_SHIFT: u8 = 30;
 
 /// `round(x / 2^s)`, half away from zero: [`requantize`] by the multiplier `2^-s` exactly
 /// (mantissa `2³⁰`, exponent `1 − s`), without the multiply. `s ≤` [`MAX_ADD_SHIFT`]; `|x| < 2³¹`
-/// minus `2^(s−1)` (the residual add's sums are below `2²⁵`), so nothing overflows.
+/// minus `2^(s−1)` (the residual add's sums are below `2²⁴`), so nothing overflows.
 #[inline(always)]
 pub fn shift_round(x: i32, s: u8) -> i32 {
     let s = u32::from(s.min(MAX_ADD_SHIFT));

@@ -7,6 +7,7 @@
 //! - weights: per output channel `s_w = max|w| / 127`, `q = round(w / s_w)`;
 //! - bias: `round(b / (s_in · s_w))` as `i32`; multiplier `s_in · s_w / s_out` (Q31 + shift);
 //! - ReLU clamps at the zero point, ReLU6 also at `zp + round(6 / s_out)`;
+//! - residual add: `i16` factors `round(2^shift · s_in / s_out)` ([`add_factors`]);
 //! - the head's table: `table[q + 128] = round(255 · σ(s · (q − z)))` for the logit's (s, z).
 
 use super::blob::{
@@ -78,7 +79,7 @@ fn mult(m: f64, what: &str) -> Result<Multiplier> {
 
 /// The residual add's integer factors: `k = round(2^shift · r)` for the input-to-output scale
 /// ratios `ra`, `rb`, with the largest `shift ≤ 30` that keeps both in `i16` (so the larger
-/// carries 15 significant bits).
+/// carries 15 significant bits unless the shift stops at 30).
 pub fn add_factors(ra: f64, rb: f64, what: &str) -> Result<(i16, i16, u8)> {
     if !(ra > 0.0 && rb > 0.0 && ra.is_finite() && rb.is_finite()) {
         bail!("{what}: input/output scale ratios {ra:e}, {rb:e} are not positive and finite");
