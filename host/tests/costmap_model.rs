@@ -300,6 +300,51 @@ fn cli_export_verify_and_costmap() {
         .output()
         .unwrap();
     assert!(!out.status.success());
+    // An image of another size is refused with both sizes and the way out; `--resize` scales
+    // it to the model's input, and the grid and overlay come out at the model's size.
+    let big = dir.path().join("big.png");
+    image::GrayImage::from_fn(640, 360, |x, y| {
+        image::Luma([((x * 7 + y * 3) % 256) as u8])
+    })
+    .save(&big)
+    .unwrap();
+    let out = ivslam()
+        .args(["costmap", "--model"])
+        .arg(&ivq)
+        .arg("--image")
+        .arg(&big)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err.contains("640x360")
+            && err.contains("320x240")
+            && err.contains("--resize"),
+        "{err}"
+    );
+    let (csv_big, png_big) = (dir.path().join("big.csv"), dir.path().join("big_c.png"));
+    let out = ivslam()
+        .args(["costmap", "--resize", "--model"])
+        .arg(&ivq)
+        .arg("--image")
+        .arg(&big)
+        .arg("--out")
+        .arg(&csv_big)
+        .arg("--png")
+        .arg(&png_big)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv_big).unwrap();
+    assert_eq!(text.lines().count(), 30);
+    assert!(text.lines().all(|r| r.split(',').count() == 40));
+    let pic = image::open(&png_big).unwrap();
+    assert_eq!((pic.width(), pic.height()), (320, 240));
 }
 
 /// The committed reference blob the workload report runs (`models/reference/qvga-seed1.ivq`)

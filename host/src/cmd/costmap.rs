@@ -11,7 +11,8 @@ use std::time::Instant;
 
 /// Arguments of `ivslam costmap`.
 ///
-/// The image (PGM/PNG/JPEG, converted to grey) must have the model's input size.
+/// The image (PGM/PNG/JPEG, converted to grey) must have the model's input size, unless
+/// `--resize` scales it there first.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The int8 model (.ivq, from `ivslam export`).
@@ -26,6 +27,11 @@ pub struct Args {
     /// Write an overlay picture here: the image with cost shown in red (bilinear between cells).
     #[arg(long)]
     pub png: Option<PathBuf>,
+    /// Resize the image to the model's input first (bilinear, as `ivslam export` does with its
+    /// calibration and verification images); the overlay is then drawn at the model's size.
+    /// Without it, an image of another size is an error.
+    #[arg(long)]
+    pub resize: bool,
     /// Run the inference this many times and print the median time (one thread).
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
@@ -65,14 +71,19 @@ pub fn run(a: &Args) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.model.display()))?;
     let img = model::read_grey(&a.image)?;
     let (mw, mh) = (usize::from(m.width()), usize::from(m.height()));
-    anyhow::ensure!(
-        img.width == mw && img.height == mh,
-        "{}: image is {}x{}, model {} takes {mw}x{mh}",
-        a.image.display(),
-        img.width,
-        img.height,
-        a.model.display()
-    );
+    let img = if a.resize {
+        img.resized(mw, mh)
+    } else {
+        anyhow::ensure!(
+            img.width == mw && img.height == mh,
+            "{}: image is {}x{}, model {} takes {mw}x{mh} (pass --resize to scale it)",
+            a.image.display(),
+            img.width,
+            img.height,
+            a.model.display()
+        );
+        img
+    };
     let view = ImageView::packed(&img.pixels, mw, mh).map_err(|e| anyhow::anyhow!("image: {e}"))?;
     let mut arena = vec![0i8; m.arena_bytes()];
     let g = m.output_shape();
