@@ -3,7 +3,7 @@
 
 use ivslam_core::cnn::Model;
 use ivslam_host::model::{self, graph, quantize};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn repo_root() -> PathBuf {
@@ -171,19 +171,26 @@ fn ivslam() -> Command {
     Command::new(env!("CARGO_BIN_EXE_ivslam"))
 }
 
+/// Runs `cmd`, requires it to succeed (its output in the message if not), returns its stdout.
+fn run_ok(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
 #[test]
 fn cli_export_verify_and_costmap() {
     let dir = tempfile::tempdir().unwrap();
     let onnx = dir.path().join("ref.onnx");
-    let out = ivslam()
-        .args(["reference-model", "--preset", "qvga", "--out"])
-        .arg(&onnx)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        ivslam()
+            .args(["reference-model", "--preset", "qvga", "--out"])
+            .arg(&onnx),
     );
     let calib = dir.path().join("calib");
     std::fs::create_dir(&calib).unwrap();
@@ -194,58 +201,32 @@ fn cli_export_verify_and_costmap() {
             .unwrap();
     }
     let ivq = dir.path().join("ref.ivq");
-    let out = ivslam()
-        .args([
-            "export",
-            "--preset",
-            "qvga",
-            "--max-mean-error",
-            "0.02",
-            "--onnx",
-        ])
-        .arg(&onnx)
-        .arg("--calib")
-        .arg(&calib)
-        .arg("--verify")
-        .arg(&calib)
-        .arg("--out")
-        .arg(&ivq)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
+    let stdout = run_ok(
+        ivslam()
+            .args([
+                "export",
+                "--preset",
+                "qvga",
+                "--max-mean-error",
+                "0.02",
+                "--onnx",
+            ])
+            .arg(&onnx)
+            .arg("--calib")
+            .arg(&calib)
+            .arg("--verify")
+            .arg(&calib)
+            .arg("--out")
+            .arg(&ivq),
     );
     assert!(stdout.contains("mean |error|"), "{stdout}");
 
-    let csv = dir.path().join("c.csv");
-    let png = dir.path().join("c.png");
-    let out = ivslam()
-        .args(["costmap", "--model"])
-        .arg(&ivq)
-        .arg("--image")
-        .arg(repo_root().join("tests/data/pattern_qvga.pgm"))
-        .arg("--out")
-        .arg(&csv)
-        .arg("--png")
-        .arg(&png)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let text = costmap_grid_and_overlay(
+        &ivq,
+        &repo_root().join("tests/data/pattern_qvga.pgm"),
+        &[],
+        dir.path(),
     );
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let rows: Vec<&str> = text.lines().collect();
-    assert_eq!(rows.len(), 30);
-    assert!(rows
-        .iter()
-        .all(|r| r.split(',').count() == 40 && r.split(',').all(|v| v.parse::<u8>().is_ok())));
-    let pic = image::open(&png).unwrap();
-    assert_eq!((pic.width(), pic.height()), (320, 240));
     // `--repeat`: the median time is printed, and repeated runs write the same grid.
     let csv3 = dir.path().join("c3.csv");
     let out = ivslam()
@@ -323,28 +304,35 @@ fn cli_export_verify_and_costmap() {
             && err.contains("--resize"),
         "{err}"
     );
-    let (csv_big, png_big) = (dir.path().join("big.csv"), dir.path().join("big_c.png"));
-    let out = ivslam()
-        .args(["costmap", "--resize", "--model"])
-        .arg(&ivq)
-        .arg("--image")
-        .arg(&big)
-        .arg("--out")
-        .arg(&csv_big)
-        .arg("--png")
-        .arg(&png_big)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    costmap_grid_and_overlay(&ivq, &big, &["--resize"], dir.path());
+}
+
+/// Runs `ivslam costmap` on `image` (with `extra` flags), writing `c.csv` and `c.png` in `dir`;
+/// checks the grid is 40 × 30 `u8` values and the overlay 320 × 240, and returns the grid text.
+fn costmap_grid_and_overlay(ivq: &Path, image: &Path, extra: &[&str], dir: &Path) -> String {
+    let (csv, png) = (dir.join("c.csv"), dir.join("c.png"));
+    run_ok(
+        ivslam()
+            .arg("costmap")
+            .args(extra)
+            .arg("--model")
+            .arg(ivq)
+            .arg("--image")
+            .arg(image)
+            .arg("--out")
+            .arg(&csv)
+            .arg("--png")
+            .arg(&png),
     );
-    let text = std::fs::read_to_string(&csv_big).unwrap();
-    assert_eq!(text.lines().count(), 30);
-    assert!(text.lines().all(|r| r.split(',').count() == 40));
-    let pic = image::open(&png_big).unwrap();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<&str> = text.lines().collect();
+    assert_eq!(rows.len(), 30);
+    assert!(rows
+        .iter()
+        .all(|r| r.split(',').count() == 40 && r.split(',').all(|v| v.parse::<u8>().is_ok())));
+    let pic = image::open(&png).unwrap();
     assert_eq!((pic.width(), pic.height()), (320, 240));
+    text
 }
 
 /// The committed reference blob the workload report runs (`models/reference/qvga-seed1.ivq`)
