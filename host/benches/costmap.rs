@@ -5,15 +5,16 @@
 //! [`RATIO_PAIRS`] pairs (int8 then tract, back to back), and prints the speed ratio three ways:
 //! the median of the per-pair ratios (robust to the machine's speed drifting during the run,
 //! which on the shared VM swings it by ±30 % between seconds), the ratio of the medians and the
-//! ratio of the minima; then a per-op breakdown of the int8 core (fast kernels; median per op
-//! over [`RATIO_RUNS`] runs, timed through `Model::run_observed`).
+//! ratio of the minima; then a per-op breakdown of both (median per op over [`RATIO_RUNS`] runs:
+//! the int8 core's fast kernels timed through `Model::run_observed`, tract's plan nodes through
+//! `FloatModel::run_profiled`, each charged to the layer it belongs to).
 //! `IVSLAM_BENCH_QUICK=1` skips the criterion part (ratio and breakdown only).
 
 use criterion::Criterion;
 use ivslam_core::cnn::format::Op;
 use ivslam_core::cnn::{Config, Kernels, Model};
 use ivslam_core::image::ImageView;
-use ivslam_host::model::{self, float::FloatModel, graph};
+use ivslam_host::model::{self, float, float::FloatModel, graph};
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -141,7 +142,13 @@ fn main() {
     }
 }
 
-/// Median time of each op of the fast int8 inference, with its MACs.
+/// Median time of each op of the fast int8 inference, with its MACs, beside the median time
+/// tract spends on the same layer. The reference graph names its ONNX nodes by layer
+/// (`conv7`, `relu6_7`, `add9`, … for op 6, 6, 8; `head` for the sigmoid), and tract's plan
+/// keeps those names with suffixes (`conv8.einsum.pack_a`, `relu6_7.max`), so each plan node is
+/// charged to the op its number names. tract fuses activations and adds into its convolutions
+/// and the core fuses an add into its projection on x86-64 with AVX2, so an add is shown
+/// together with the projection before it.
 fn breakdown(k: &Case) {
     let m = Model::parse(&k.blob).unwrap();
     let img = ImageView::packed(&k.pixels, k.w, k.h).unwrap();
@@ -158,18 +165,29 @@ fn breakdown(k: &Case) {
         })
         .unwrap();
     }
+    // tract[run][op]: seconds of the plan nodes charged to `op` in that run.
+    let mut tract: Vec<Vec<f64>> = vec![vec![0.0; n]; RATIO_RUNS];
+    let input = k.float.input(&k.pixels).unwrap();
+    for run in &mut tract {
+        k.float
+            .run_profiled(&input, &mut |name, _op, t| run[op_of_node(name, n)] += t)
+            .unwrap();
+    }
     println!(
-        "\nper-op, int8 core fast kernels, {} (median of {RATIO_RUNS}; on x86-64 with AVX2 an add \
-         after a projection is fused into it, whose row then holds both):",
+        "\nper op, {} (median of {RATIO_RUNS} runs each; the int8 core's fast kernels against \
+         tract's plan nodes for the same layer; an add is shown with its projection):",
         k.name
     );
-    let mut total = 0.0;
-    for (i, (op, t)) in m.ops().iter().zip(per_op).enumerate() {
-        let t = median(t);
-        total += t;
+    println!(
+        "  {:>5} {:26} {:>11} {:>10} {:>10} {:>7}",
+        "op", "layer -> output", "k MACs", "int8 us", "tract us", "ratio"
+    );
+    let (mut sum_i, mut sum_t) = (0.0, 0.0);
+    let mut i = 0;
+    while i < n {
         let s_in = |t: u8| m.tensor_shape(usize::from(t)).unwrap();
         let o = m.tensor_shape(i + 1).unwrap();
-        let (what, macs) = match op {
+        let (what, macs) = match &m.ops()[i] {
             Op::Conv3x3 { input, .. } => {
                 let s = s_in(*input);
                 ("conv3x3", o.h * o.w * o.c * 9 * s.c)
@@ -182,14 +200,53 @@ fn breakdown(k: &Case) {
             Op::Add { .. } => ("add", 0),
             Op::Sigmoid { .. } => ("sigmoid lut", 0),
         };
-        println!(
-            "  op {i:2} {what:13} -> {:3}x{:3}x{:2}  {:7.1} k MACs  {:8.1} us",
+        let with_add = matches!(m.ops().get(i + 1), Some(Op::Add { .. }));
+        let last = if with_add { i + 1 } else { i };
+        let ti = median(
+            (0..RATIO_RUNS)
+                .map(|r| (i..=last).map(|j| per_op[j][r]).sum())
+                .collect(),
+        );
+        let tt = median(
+            (0..RATIO_RUNS)
+                .map(|r| (i..=last).map(|j| tract[r][j]).sum())
+                .collect(),
+        );
+        sum_i += ti;
+        sum_t += tt;
+        let label = format!(
+            "{what}{} -> {}x{}x{}",
+            if with_add { "+add" } else { "" },
             o.w,
             o.h,
-            o.c,
-            macs as f64 / 1e3,
-            t * 1e6
+            o.c
         );
+        let ops = if with_add {
+            format!("{i}-{last}")
+        } else {
+            format!("{i}")
+        };
+        println!(
+            "  {ops:>5} {label:26} {:11.1} {:10.1} {:10.1} {:6.2}x",
+            macs as f64 / 1e3,
+            ti * 1e6,
+            tt * 1e6,
+            tt / ti
+        );
+        i = last + 1;
     }
-    println!("  sum of medians {:.1} us", total * 1e6);
+    println!(
+        "  sum of medians: int8 {:.1} us, tract {:.1} us, {:.2}x",
+        sum_i * 1e6,
+        sum_t * 1e6,
+        sum_t / sum_i
+    );
+}
+
+/// The core op a tract plan node belongs to (layer `l` is op `l − 1`); `head`, the unnumbered
+/// sigmoid, is the last op.
+fn op_of_node(name: &str, ops: usize) -> usize {
+    float::layer_of_node(name)
+        .filter(|&l| (1..=ops).contains(&l))
+        .map_or(ops - 1, |l| l - 1)
 }

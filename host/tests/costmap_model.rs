@@ -141,6 +141,33 @@ fn int8_tracks_tract_float() {
     assert!(hi - lo > 0.2, "float costs span only {lo}..{hi}");
 }
 
+/// The benchmark charges each of tract's plan nodes to a layer by the number in its name; every
+/// layer of the reference network must show up, or its time would be charged to the wrong op.
+#[test]
+fn tract_profile_covers_every_layer() {
+    let g = graph::reference(240, 320, 1);
+    let f = model::float::FloatModel::load(&g.to_onnx_bytes(), 240, 320, None).unwrap();
+    let input = f.input(&test_images(320, 240)[0].pixels).unwrap();
+    let mut layers = Vec::new();
+    let mut unnumbered = Vec::new();
+    f.run_profiled(&input, &mut |name, _op, t| {
+        assert!(t >= 0.0);
+        match model::float::layer_of_node(name) {
+            Some(l) => layers.push(l),
+            None => unnumbered.push(name.to_string()),
+        }
+    })
+    .unwrap();
+    layers.sort_unstable();
+    layers.dedup();
+    // Layers 1–19 are the convolutions and adds; 20 is the sigmoid, named `head`.
+    assert_eq!(layers, (1..=19).collect::<Vec<_>>());
+    assert!(unnumbered.iter().any(|n| n == "head"), "{unnumbered:?}");
+    assert_eq!(model::float::layer_of_node("relu6_7.max"), Some(7));
+    assert_eq!(model::float::layer_of_node("conv19.pad"), Some(19));
+    assert_eq!(model::float::layer_of_node("head"), None);
+}
+
 #[test]
 fn unsupported_ops_are_named() {
     let g = graph::reference(32, 32, 1);

@@ -78,4 +78,33 @@ impl FloatModel {
         self.plan.run(tvec!(input.clone().into()))?;
         Ok(())
     }
+
+    /// Runs on a prepared input like [`run_tensor`](Self::run_tensor), calling `each` after every
+    /// node of the optimised plan with the node's name, its op's name and the seconds it took
+    /// (benchmarks: where tract's time goes, beside the int8 core's per-op breakdown).
+    pub fn run_profiled(
+        &self,
+        input: &Tensor,
+        each: &mut dyn FnMut(&str, &str, f64),
+    ) -> Result<()> {
+        let mut state = tract_onnx::tract_core::plan::SimpleState::new(&self.plan)?;
+        state.run_plan_with_eval(tvec!(input.clone().into()), |ctx, st, node, inputs| {
+            let t = std::time::Instant::now();
+            let out = tract_onnx::tract_core::plan::eval(ctx, st, node, inputs);
+            each(&node.name, &node.op().name(), t.elapsed().as_secs_f64());
+            out
+        })?;
+        Ok(())
+    }
+}
+
+/// The layer number a tract plan node carries in its name: the digits at the end of the name's
+/// first part. `graph::reference` names its ONNX nodes `conv7`, `relu6_7`, `add9`, …, and
+/// tract keeps them with suffixes for the nodes it derives (`conv8.einsum.pack_a`,
+/// `relu6_7.max`), so `relu6_7.max` is layer 7 (the core's op 6). `None` for an unnumbered name
+/// such as the final `head`.
+pub fn layer_of_node(name: &str) -> Option<usize> {
+    let first = name.split('.').next().unwrap_or(name);
+    let stem = first.trim_end_matches(|c: char| c.is_ascii_digit());
+    first[stem.len()..].parse().ok()
 }
