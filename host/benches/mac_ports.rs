@@ -4,7 +4,9 @@
 //! as twelve independent chains so latency does not limit it, and `vpmaddwd` + `vpmuludq`
 //! interleaved (whether they share an execution port); then `vpmaddwd` and FMAs mixed in one
 //! loop, as a hybrid kernel (some outputs in `i16` pairs, the others in exact `f32`) would
-//! issue them. Prints nanoseconds per instruction and multiply-accumulates per nanosecond; no
+//! issue them; then `vpmaddubsw` (32 `u8 × i8` products summed in saturating `i16` pairs), alone,
+//! interleaved with `vpmaddwd`, and as the step a kernel on it would take (`vpmaddubsw`, then
+//! `vpmaddwd` by ones to widen the pairs, then `vpaddd`). Prints nanoseconds per instruction and multiply-accumulates per nanosecond; no
 //! criterion (a few seconds).
 //! Run: `cargo bench -p ivslam-host --bench mac_ports`.
 
@@ -94,6 +96,45 @@ fn main() {
         });
         (rounds * (16 * NI + 8 * NF)) as f64 / (ns_per_unit * (CHAINS * ROUNDS) as f64)
     }
+    let maddubs = time(|| {
+        let mut a = [set_splat_i32_m256i(1); CHAINS];
+        for _ in 0..ROUNDS {
+            for v in a.iter_mut() {
+                *v = mul_u8i8_add_horizontal_saturating_m256i(*v, b);
+            }
+        }
+        black_box(a);
+    });
+    let maddubs_wd = time(|| {
+        let mut a = [set_splat_i32_m256i(1); CHAINS];
+        for _ in 0..ROUNDS {
+            for (i, v) in a.iter_mut().enumerate() {
+                *v = if i % 2 == 0 {
+                    mul_u8i8_add_horizontal_saturating_m256i(*v, b)
+                } else {
+                    mul_i16_horizontal_add_m256i(*v, b)
+                };
+            }
+        }
+        black_box(a);
+    });
+    let ones = black_box(set_splat_i16_m256i(1));
+    // Six accumulators, each fed by an independent vpmaddubsw → vpmaddwd(ones) → vpaddd step.
+    let u8_step = {
+        let rounds = ROUNDS * CHAINS / 6;
+        let ns = time(|| {
+            let mut x = [set_splat_i32_m256i(1); 6];
+            let mut acc = [set_splat_i32_m256i(0); 6];
+            for _ in 0..rounds {
+                for (x, acc) in x.iter_mut().zip(acc.iter_mut()) {
+                    *x = mul_u8i8_add_horizontal_saturating_m256i(*x, b);
+                    *acc = add_i32_m256i(*acc, mul_i16_horizontal_add_m256i(*x, ones));
+                }
+            }
+            black_box((x, acc));
+        });
+        (rounds * 6 * 32) as f64 / (ns * (CHAINS * ROUNDS) as f64)
+    };
     let peak_i = mix::<6, 0, false>(b, g);
     let kern_i = mix::<6, 0, true>(b, g);
     let co = mix::<6, 6, false>(b, g);
@@ -125,6 +166,19 @@ fn main() {
     println!(
         "hybrid gain over the int8 step: {:.2}x at best",
         hy11.max(hy64).max(hy61) / kern_i
+    );
+    println!("vpmaddubsw (u8 x i8, pairs summed with i16 saturation):");
+    println!(
+        "  vpmaddubsw alone               {maddubs:.3} ns   ({:.1} u8 x i8 products/ns)",
+        32.0 / maddubs
+    );
+    println!(
+        "  vpmaddubsw + vpmaddwd          {maddubs_wd:.3} ns   (interleaved; ≈ either alone: one port)"
+    );
+    println!(
+        "  vpmaddubsw, vpmaddwd by ones, vpaddd (a u8 kernel's step)  {u8_step:.1} MACs/ns \
+         ({:.2}x the vpmaddwd step)",
+        u8_step / kern_i
     );
 }
 
