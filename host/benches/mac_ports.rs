@@ -32,27 +32,23 @@ fn main() {
             })
             .fold(f64::INFINITY, f64::min)
     }
+    /// Twelve chains of `op(chain index, value, b)` on `i32` vectors, in ns per instruction.
+    fn chains(b: m256i, op: impl Fn(usize, m256i, m256i) -> m256i) -> f64 {
+        time(|| {
+            let mut a = [set_splat_i32_m256i(1); CHAINS];
+            for _ in 0..ROUNDS {
+                for (i, v) in a.iter_mut().enumerate() {
+                    *v = op(i, *v, b);
+                }
+            }
+            black_box(a);
+        })
+    }
     let b = black_box(set_splat_i32_m256i(0x0003_0001));
     let g = black_box(set_splat_m256(1.0));
     let h = black_box(set_splat_m256(0.0));
-    let madd = time(|| {
-        let mut a = [set_splat_i32_m256i(1); CHAINS];
-        for _ in 0..ROUNDS {
-            for v in a.iter_mut() {
-                *v = mul_i16_horizontal_add_m256i(*v, b);
-            }
-        }
-        black_box(a);
-    });
-    let muludq = time(|| {
-        let mut a = [set_splat_i32_m256i(1); CHAINS];
-        for _ in 0..ROUNDS {
-            for v in a.iter_mut() {
-                *v = mul_u64_low_bits_m256i(*v, b);
-            }
-        }
-        black_box(a);
-    });
+    let madd = chains(b, |_, v, b| mul_i16_horizontal_add_m256i(v, b));
+    let muludq = chains(b, |_, v, b| mul_u64_low_bits_m256i(v, b));
     let fma = time(|| {
         let mut a = [set_splat_m256(1.0); CHAINS];
         for _ in 0..ROUNDS {
@@ -62,18 +58,12 @@ fn main() {
         }
         black_box(a);
     });
-    let mixed = time(|| {
-        let mut a = [set_splat_i32_m256i(1); CHAINS];
-        for _ in 0..ROUNDS {
-            for (i, v) in a.iter_mut().enumerate() {
-                *v = if i % 2 == 0 {
-                    mul_i16_horizontal_add_m256i(*v, b)
-                } else {
-                    mul_u64_low_bits_m256i(*v, b)
-                };
-            }
+    let mixed = chains(b, |i, v, b| {
+        if i % 2 == 0 {
+            mul_i16_horizontal_add_m256i(v, b)
+        } else {
+            mul_u64_low_bits_m256i(v, b)
         }
-        black_box(a);
     });
     /// `NI` chains of `vpmaddwd` (with `ACC`, each product added into its chain by `vpaddd`, as
     /// the kernels accumulate) and `NF` chains of `vfmadd231ps`, one step of each per round;
@@ -96,27 +86,13 @@ fn main() {
         });
         (rounds * (16 * NI + 8 * NF)) as f64 / (ns_per_unit * (CHAINS * ROUNDS) as f64)
     }
-    let maddubs = time(|| {
-        let mut a = [set_splat_i32_m256i(1); CHAINS];
-        for _ in 0..ROUNDS {
-            for v in a.iter_mut() {
-                *v = mul_u8i8_add_horizontal_saturating_m256i(*v, b);
-            }
+    let maddubs = chains(b, |_, v, b| mul_u8i8_add_horizontal_saturating_m256i(v, b));
+    let maddubs_wd = chains(b, |i, v, b| {
+        if i % 2 == 0 {
+            mul_u8i8_add_horizontal_saturating_m256i(v, b)
+        } else {
+            mul_i16_horizontal_add_m256i(v, b)
         }
-        black_box(a);
-    });
-    let maddubs_wd = time(|| {
-        let mut a = [set_splat_i32_m256i(1); CHAINS];
-        for _ in 0..ROUNDS {
-            for (i, v) in a.iter_mut().enumerate() {
-                *v = if i % 2 == 0 {
-                    mul_u8i8_add_horizontal_saturating_m256i(*v, b)
-                } else {
-                    mul_i16_horizontal_add_m256i(*v, b)
-                };
-            }
-        }
-        black_box(a);
     });
     let ones = black_box(set_splat_i16_m256i(1));
     // Six accumulators, each fed by an independent vpmaddubsw → vpmaddwd(ones) → vpaddd step.
