@@ -143,12 +143,10 @@ fn main() {
 }
 
 /// Median time of each op of the fast int8 inference, with its MACs, beside the median time
-/// tract spends on the same layer. The reference graph names its ONNX nodes by layer
-/// (`conv7`, `relu6_7`, `add9`, … for op 6, 6, 8; `head` for the sigmoid), and tract's plan
-/// keeps those names with suffixes (`conv8.einsum.pack_a`, `relu6_7.max`), so each plan node is
-/// charged to the op its number names. tract fuses activations and adds into its convolutions
-/// and the core fuses an add into its projection on x86-64 with AVX2, so an add is shown
-/// together with the projection before it.
+/// tract spends on the same layer (each plan node charged to the layer its name numbers, see
+/// [`float::layer_of_node`]). tract fuses activations and adds into its convolutions and the
+/// core fuses an add into its projection on x86-64 with AVX2, so an add is shown together with
+/// the projection before it.
 fn breakdown(k: &Case) {
     let m = Model::parse(&k.blob).unwrap();
     let img = ImageView::packed(&k.pixels, k.w, k.h).unwrap();
@@ -170,7 +168,7 @@ fn breakdown(k: &Case) {
     let input = k.float.input(&k.pixels).unwrap();
     for run in &mut tract {
         k.float
-            .run_profiled(&input, &mut |name, _op, t| run[op_of_node(name, n)] += t)
+            .run_profiled(&input, &mut |name, t| run[op_of_node(name, n)] += t)
             .unwrap();
     }
     println!(

@@ -150,7 +150,7 @@ fn tract_profile_covers_every_layer() {
     let input = f.input(&test_images(320, 240)[0].pixels).unwrap();
     let mut layers = Vec::new();
     let mut unnumbered = Vec::new();
-    f.run_profiled(&input, &mut |name, _op, t| {
+    f.run_profiled(&input, &mut |name, t| {
         assert!(t >= 0.0);
         match model::float::layer_of_node(name) {
             Some(l) => layers.push(l),

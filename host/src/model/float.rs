@@ -80,18 +80,14 @@ impl FloatModel {
     }
 
     /// Runs on a prepared input like [`run_tensor`](Self::run_tensor), calling `each` after every
-    /// node of the optimised plan with the node's name, its op's name and the seconds it took
-    /// (benchmarks: where tract's time goes, beside the int8 core's per-op breakdown).
-    pub fn run_profiled(
-        &self,
-        input: &Tensor,
-        each: &mut dyn FnMut(&str, &str, f64),
-    ) -> Result<()> {
+    /// node of the optimised plan with the node's name and the seconds it took (benchmarks: where
+    /// tract's time goes, beside the int8 core's per-op breakdown).
+    pub fn run_profiled(&self, input: &Tensor, each: &mut dyn FnMut(&str, f64)) -> Result<()> {
         let mut state = tract_onnx::tract_core::plan::SimpleState::new(&self.plan)?;
         state.run_plan_with_eval(tvec!(input.clone().into()), |ctx, st, node, inputs| {
             let t = std::time::Instant::now();
             let out = tract_onnx::tract_core::plan::eval(ctx, st, node, inputs);
-            each(&node.name, &node.op().name(), t.elapsed().as_secs_f64());
+            each(&node.name, t.elapsed().as_secs_f64());
             out
         })?;
         Ok(())
