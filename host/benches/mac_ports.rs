@@ -5,8 +5,8 @@
 //! interleaved (whether they share an execution port); then `vpmaddwd` and FMAs mixed in one
 //! loop, as a hybrid kernel (some outputs in `i16` pairs, the others in exact `f32`) would
 //! issue them; then `vpmaddubsw` (32 `u8 × i8` products summed in saturating `i16` pairs), alone,
-//! interleaved with `vpmaddwd`, and as the step a kernel on it would take (`vpmaddubsw`, then
-//! `vpmaddwd` by ones to widen the pairs, then `vpaddd`). Prints nanoseconds per instruction and multiply-accumulates per nanosecond; no
+//! interleaved with `vpmaddwd`, and as the step a kernel on it would take (`vpmaddubsw`, then its
+//! pairs widened to `i32` by `vpmaddwd` against ones or by shifts, then added). Prints nanoseconds per instruction and multiply-accumulates per nanosecond; no
 //! criterion (a few seconds).
 //! Run: `cargo bench -p ivslam-host --bench mac_ports`.
 
@@ -95,8 +95,9 @@ fn main() {
         }
     });
     let ones = black_box(set_splat_i16_m256i(1));
-    // Six accumulators, each fed by an independent vpmaddubsw → vpmaddwd(ones) → vpaddd step.
-    let u8_step = {
+    /// Six accumulators, each fed by an independent `vpmaddubsw` whose `i16` pair sums `widen`
+    /// adds into it as `i32`; multiply-accumulates per ns.
+    fn u8_step(b: m256i, widen: impl Fn(m256i, m256i) -> m256i) -> f64 {
         let rounds = ROUNDS * CHAINS / 6;
         let ns = time(|| {
             let mut x = [set_splat_i32_m256i(1); 6];
@@ -104,13 +105,22 @@ fn main() {
             for _ in 0..rounds {
                 for (x, acc) in x.iter_mut().zip(acc.iter_mut()) {
                     *x = mul_u8i8_add_horizontal_saturating_m256i(*x, b);
-                    *acc = add_i32_m256i(*acc, mul_i16_horizontal_add_m256i(*x, ones));
+                    *acc = widen(*acc, *x);
                 }
             }
             black_box((x, acc));
         });
         (rounds * 6 * 32) as f64 / (ns * (CHAINS * ROUNDS) as f64)
-    };
+    }
+    // Widening by `vpmaddwd` against ones (the multiply port again), or by shifts: the low
+    // `i16` of each lane sign-extended (`vpslld`, `vpsrad`) plus the high one (`vpsrad`).
+    let u8_madd = u8_step(b, |acc, x| {
+        add_i32_m256i(acc, mul_i16_horizontal_add_m256i(x, ones))
+    });
+    let u8_shift = u8_step(b, |acc, x| {
+        let lo = shr_imm_i32_m256i::<16>(shl_imm_u32_m256i::<16>(x));
+        add_i32_m256i(add_i32_m256i(acc, lo), shr_imm_i32_m256i::<16>(x))
+    });
     let peak_i = mix::<6, 0, false>(b, g);
     let kern_i = mix::<6, 0, true>(b, g);
     let co = mix::<6, 6, false>(b, g);
@@ -152,9 +162,14 @@ fn main() {
         "  vpmaddubsw + vpmaddwd          {maddubs_wd:.3} ns   (interleaved; ≈ either alone: one port)"
     );
     println!(
-        "  vpmaddubsw, vpmaddwd by ones, vpaddd (a u8 kernel's step)  {u8_step:.1} MACs/ns \
+        "  vpmaddubsw, vpmaddwd by ones, vpaddd (a u8 kernel's step)  {u8_madd:.1} MACs/ns \
          ({:.2}x the vpmaddwd step)",
-        u8_step / kern_i
+        u8_madd / kern_i
+    );
+    println!(
+        "  vpmaddubsw, widened by three shifts, two vpaddd            {u8_shift:.1} MACs/ns \
+         ({:.2}x the vpmaddwd step)",
+        u8_shift / kern_i
     );
 }
 
