@@ -391,9 +391,14 @@ impl Pw<'_> {
                 *d = pair(i32::from(v[0]), i32::from(v[1]));
             }
         }
+        // Through memory: without the barrier LLVM forwards the stores above into one `vpermd`
+        // per broadcast (a shuffle-port instruction), where a broadcast from memory is a plain
+        // load. Bit-identical either way; 16→16 and 16→8 at Qvga measured 13.3 → 11.6 and
+        // 9.0 → 6.8 µs, the other pointwise layers unchanged.
+        let xs = core::hint::black_box(&xs);
         let mut acc = self.biases::<NB, P>(b0);
         for (k, wk) in wb.iter().enumerate() {
-            for (a, x) in acc.iter_mut().zip(&xs) {
+            for (a, x) in acc.iter_mut().zip(xs) {
                 let xv = set_splat_i32_m256i(x[k]);
                 for (v, &wj) in a.iter_mut().zip(wk) {
                     *v = add_i32_m256i(*v, mul_i16_horizontal_add_m256i(xv, wj));
