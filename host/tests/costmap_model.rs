@@ -256,20 +256,16 @@ fn cli_export_verify_and_costmap() {
     );
     // `--repeat`: the median time is printed, and repeated runs write the same grid.
     let csv3 = dir.path().join("c3.csv");
-    let out = ivslam()
-        .args(["costmap", "--repeat", "3", "--model"])
-        .arg(&ivq)
-        .arg("--image")
-        .arg(repo_root().join("tests/data/pattern_qvga.pgm"))
-        .arg("--out")
-        .arg(&csv3)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success() && stdout.contains("median inference time"),
-        "{stdout}"
+    let stdout = run_ok(
+        ivslam()
+            .args(["costmap", "--repeat", "3", "--model"])
+            .arg(&ivq)
+            .arg("--image")
+            .arg(repo_root().join("tests/data/pattern_qvga.pgm"))
+            .arg("--out")
+            .arg(&csv3),
     );
+    assert!(stdout.contains("median inference time"), "{stdout}");
     assert_eq!(std::fs::read_to_string(&csv3).unwrap(), text);
 
     // Errors: wrong preset (arena / size), unsupported op, wrong image size.
