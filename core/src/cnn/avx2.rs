@@ -12,7 +12,8 @@
 //!   taps (tap rows interleaved bytewise, then sign-extended); the nine taps are four pairs and
 //!   one tap paired with zero. Input rows are staged once into padded rows (the zero point in
 //!   the pad, so border pixels need no special case), split into even and odd columns for
-//!   stride 2, so the taps of consecutive outputs are contiguous;
+//!   stride 2, so the taps of consecutive outputs are contiguous; at stride 2 with 4 or a
+//!   multiple of 16 channels the pair rows are built from the tensor directly;
 //! - **projection + residual add**: a pointwise layer whose output only feeds the in-place add
 //!   onto a skip input is run with the add applied to each packed 32-byte piece before it is
 //!   stored (over the skip input), so the projection is never written nor re-read;
@@ -694,6 +695,10 @@ impl DwLayer<'_> {
         for oy in 0..os.h {
             ring_update(oy, st, s.h, &mut tag, |r, iy| {
                 let line = iy.map(|iy| &src[iy * row..(iy + 1) * row]);
+                let (dst, _) = hp[r][..lanes].as_chunks_mut::<8>();
+                if st == 2 && stage_pairs_s2(dst, line, s.w, c, zp8) {
+                    return;
+                }
                 stage(&mut ta, &mut tb, line, s.w, c, st, zp8);
                 let x1 = if st == 1 { &ta[c..] } else { &tb[..] };
                 let (x0, _) = ta.as_chunks::<16>();
@@ -715,18 +720,39 @@ impl DwLayer<'_> {
             let n = pr.iter().map(|t| t.len() / 2).min().unwrap_or(0);
             let pr: [&[[i32; 8]]; 6] = core::array::from_fn(|t| &pr[t][..2 * n]);
             let orow = &mut out[oy * flat..(oy + 1) * flat];
-            // Two 16-lane chunks per pass: one pack and one 32-byte store.
-            // The chunk's weight set (chunks cycle through the `sets` of a period).
-            let (mut i, mut g) = (0, 0);
+            // Two 16-lane chunks per pass (the chunk's weight set cycles through the `sets` of
+            // a period): one pack and one 32-byte store. The whole pairs of chunks whose
+            // 32 output bytes are all in the row walk the six pair rows and the output row in
+            // lockstep, as fixed-size pieces, so the loop has no index to check.
+            let next = |g: usize| if g + 1 == sets { 0 } else { g + 1 };
+            let mut g = 0;
+            let (orow32, _) = orow.as_chunks_mut::<32>();
+            let whole = (n / 2).min(orow32.len());
+            let p: [&[[[i32; 8]; 4]]; 6] =
+                pr.map(|t| t.as_chunks::<4>().0.get(..whole).unwrap_or(&[]));
+            let [p0, p1, p2, p3, p4, p5] = p;
+            let rows = p0.iter().zip(p1).zip(p2).zip(p3).zip(p4).zip(p5);
+            let mut done = 0;
+            for (o, (((((a, b), c), d), e), f)) in orow32.iter_mut().zip(rows) {
+                let x = [a, b, c, d, e, f];
+                let g1 = next(g);
+                let (q0, q1) = dw_pair(&x, 0, &wv[g & 3], &rqs[g & 3]);
+                let (q2, q3) = dw_pair(&x, 2, &wv[g1 & 3], &rqs[g1 & 3]);
+                g = next(g1);
+                store_unaligned_m256i(o, out_q.pack4(q0, q1, q2, q3));
+                done += 1;
+            }
+            // The rest, one chunk or two, the last cut to the row.
+            let mut i = 2 * done;
             while i < n {
-                let g1 = if g + 1 == sets { 0 } else { g + 1 };
-                let (q0, q1) = dw_chunk(&pr, i, &wv[g], &rqs[g]);
+                let g1 = next(g);
+                let (q0, q1) = dw_chunk(&pr, i, &wv[g & 3], &rqs[g & 3]);
                 let (q2, q3) = if i + 1 < n {
-                    dw_chunk(&pr, i + 1, &wv[g1], &rqs[g1])
+                    dw_chunk(&pr, i + 1, &wv[g1 & 3], &rqs[g1 & 3])
                 } else {
                     (q0, q1)
                 };
-                g = if g1 + 1 == sets { 0 } else { g1 + 1 };
+                g = next(g1);
                 let f0 = 16 * i;
                 store(orow, f0, (flat - f0).min(32), out_q.pack4(q0, q1, q2, q3));
                 i += 2;
@@ -744,11 +770,31 @@ fn dw_chunk(
     wg: &[[[m256i; 2]; 2]; 3],
     rg: &[RqV; 2],
 ) -> (m256i, m256i) {
+    let piece = |t: usize| -> [[i32; 8]; 2] {
+        match pr[t].get(2 * i..2 * i + 2) {
+            Some(&[a, b]) => [a, b],
+            // Unreachable: `i` is below every row's chunk count.
+            _ => [[0; 8]; 2],
+        }
+    };
+    let x: [[[i32; 8]; 2]; 6] = core::array::from_fn(piece);
+    dw_pair(&x.each_ref(), 0, wg, rg)
+}
+
+/// [`dw_chunk`] on the chunk whose two eight-lane halves are `x[t][at]` and `x[t][at + 1]`
+/// of each of the six pair rows `t`.
+#[inline(always)]
+fn dw_pair<const K: usize>(
+    x: &[&[[i32; 8]; K]; 6],
+    at: usize,
+    wg: &[[[m256i; 2]; 2]; 3],
+    rg: &[RqV; 2],
+) -> (m256i, m256i) {
     let mut a = [rg[0].fb, rg[1].fb];
     for (h, acc) in a.iter_mut().enumerate() {
         for ky in 0..3 {
-            let x0 = m256i::from(pr[2 * ky][2 * i + h]);
-            let x1 = m256i::from(pr[2 * ky + 1][2 * i + h]);
+            let x0 = m256i::from(x[2 * ky][at + h]);
+            let x1 = m256i::from(x[2 * ky + 1][at + h]);
             *acc = add_i32_m256i(*acc, mul_i16_horizontal_add_m256i(x0, wg[ky][0][h]));
             *acc = add_i32_m256i(*acc, mul_i16_horizontal_add_m256i(x1, wg[ky][1][h]));
         }
@@ -775,6 +821,77 @@ fn ring_update(
             load(r, (iy >= 0 && (iy as usize) < h).then_some(iy as usize));
         }
     }
+}
+
+/// Stride 2: the pair row of one input row straight from the tensor, without the byte rows
+/// of [`stage`]: lane `j·c + ch` is `(x[2j − 1][ch], x[2j][ch])`, input pixels outside the row
+/// (and every pixel of a `None` row) being the zero point. For `c = 4` (four output pixels per
+/// 16 lanes: one 32-byte window, a byte shuffle) and `c` a multiple of 16 (16 channels of one
+/// output pixel per 16 lanes: two 16-byte loads); `false` for other `c`, staged by [`stage`].
+fn stage_pairs_s2(dst: &mut [[i32; 8]], line: Option<&[i8]>, w: usize, c: usize, zp: i8) -> bool {
+    let zp16 = [zp; 16];
+    // Input pixel `p`'s 16 channels from `ch0` (the zero point outside the row).
+    let px16 = |p: usize, ch0: usize| -> m128i {
+        let at = p.wrapping_mul(c).wrapping_add(ch0);
+        match line.filter(|_| p < w).and_then(|l| l.get(at..at + 16)) {
+            Some(v) => ld128(v, 0),
+            None => m128i::from(zp16),
+        }
+    };
+    let put = |d: &mut [[i32; 8]], a: m128i, b: m128i| {
+        if let [d0, d1] = d {
+            *d0 = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(a, b)).into();
+            *d1 = convert_to_i16_m256i_from_i8_m128i(unpack_high_i8_m128i(a, b)).into();
+        }
+    };
+    if c.is_multiple_of(16) && c > 0 {
+        // Output pixel j's 16-channel groups in turn (no index divided per group).
+        let (mut j, mut ch0) = (0usize, 0);
+        for d in dst.chunks_exact_mut(2) {
+            // Pixel 2j − 1 wraps to a huge index for j = 0: the pad.
+            put(d, px16((2 * j).wrapping_sub(1), ch0), px16(2 * j, ch0));
+            ch0 += 16;
+            if ch0 == c {
+                (j, ch0) = (j + 1, 0);
+            }
+        }
+        return true;
+    }
+    if c != 4 {
+        return false;
+    }
+    // Each 8-byte group [x(2j−1) | x(2j)] of the window to its four pairs.
+    let pairs = m256i::from([
+        0i8, 4, 1, 5, 2, 6, 3, 7, 8, 12, 9, 13, 10, 14, 11, 15, 0, 4, 1, 5, 2, 6, 3, 7, 8, 12, 9,
+        13, 10, 14, 11, 15,
+    ]);
+    for (k, d) in dst.chunks_exact_mut(2).enumerate() {
+        // Output pixels 4k‥4k + 3 read input pixels 8k − 1‥8k + 6.
+        let p0 = 8 * k;
+        let win = match line.filter(|_| p0 >= 1 && p0 + 7 <= w) {
+            Some(l) => l.get(4 * p0 - 4..4 * p0 + 28).map(|v| {
+                let v: &[i8; 32] = v.try_into().unwrap_or(&[0; 32]);
+                m256i::from(*v)
+            }),
+            None => None,
+        };
+        let win = win.unwrap_or_else(|| {
+            let mut b = [zp; 32];
+            for (i, px) in b.as_chunks_mut::<4>().0.iter_mut().enumerate() {
+                let p = (p0 + i).wrapping_sub(1);
+                if let Some(v) = line.filter(|_| p < w).and_then(|l| l.get(4 * p..4 * p + 4)) {
+                    px.copy_from_slice(v);
+                }
+            }
+            m256i::from(b)
+        });
+        let v = shuffle_av_i8z_half_m256i(win, pairs);
+        if let [d0, d1] = d {
+            *d0 = convert_to_i16_m256i_from_i8_m128i(extract_m128i_m256i::<0>(v)).into();
+            *d1 = convert_to_i16_m256i_from_i8_m128i(extract_m128i_m256i::<1>(v)).into();
+        }
+    }
+    true
 }
 
 /// Stages one input row (`None`: outside the tensor, all zero point) for [`depthwise3x3`]:
