@@ -1037,41 +1037,68 @@ pub fn conv3x3_image(
             }
         });
         let orow = &mut out[oy * ow * 4..(oy + 1) * ow * 4];
-        let mut j0 = 0;
+        // Whole blocks of 8 pixels: the nine tap rows and the output row as fixed-size pieces
+        // cut to one length, so the loop indexes them unchecked (eight pixels a pass keeps the
+        // tap pairs in registers).
+        let (o32, _) = orow.as_chunks_mut::<32>();
+        let whole = o32.len();
+        let tc: [&[[u8; 8]]; 9] =
+            core::array::from_fn(|t| taps[t].as_chunks::<8>().0.get(..whole).unwrap_or(&[]));
+        let fast = if tc.iter().all(|t| t.len() == whole) {
+            whole
+        } else {
+            0
+        };
+        for (j, o) in o32[..fast].iter_mut().enumerate() {
+            let v: [m128i; 10] = core::array::from_fn(|t| {
+                tc.get(t).map_or(zeroed_m128i(), |r| {
+                    m128i::from([u64::from_le_bytes(r[j]), 0])
+                })
+            });
+            let px: [m256i; 5] = core::array::from_fn(|k| {
+                convert_to_i16_m256i_from_u8_m128i(unpack_low_i8_m128i(v[2 * k], v[2 * k + 1]))
+            });
+            store_unaligned_m256i(o, stem_half(&px, &wv, &rqs, &out_q, tr));
+        }
+        // The rest of the row, 8 pixels at a time, the last block cut to the row.
+        let mut j0 = 8 * fast;
         while j0 < ow {
-            // Pairs of taps for pixels j0 .. j0 + 16, low and high eight.
-            let mut lo = [zeroed_m256i(); 5];
-            let mut hi = [zeroed_m256i(); 5];
-            for k in 0..5 {
-                let a = ld128u(taps[2 * k], j0);
-                let b = ld128u(taps[2 * k + 1], if k == 4 { 0 } else { j0 });
-                lo[k] = convert_to_i16_m256i_from_u8_m128i(unpack_low_i8_m128i(a, b));
-                hi[k] = convert_to_i16_m256i_from_u8_m128i(unpack_high_i8_m128i(a, b));
-            }
-            for (half, px) in [lo, hi].iter().enumerate() {
-                let start = j0 + 8 * half;
-                if start >= ow {
-                    break;
-                }
-                let q: [m256i; 4] = core::array::from_fn(|c| {
-                    let mut a = rqs[c].fb;
-                    for k in 0..5 {
-                        a = add_i32_m256i(a, mul_i16_horizontal_add_m256i(px[k], wv[c][k]));
-                    }
-                    rq(a, &rqs[c])
-                });
-                // Channel-major bytes (c0 p0‥3, c1 p0‥3, … | c0 p4‥7, …), then pixel-major.
-                let ab = add_saturating_i16_m256i(pack_i32_to_i16_m256i(q[0], q[1]), out_q.zp);
-                let cd = add_saturating_i16_m256i(pack_i32_to_i16_m256i(q[2], q[3]), out_q.zp);
-                let x = pack_i16_to_i8_m256i(ab, cd);
-                let x = min_i8_m256i(max_i8_m256i(x, out_q.lo), out_q.hi);
-                let x = shuffle_av_i8z_half_m256i(x, tr);
-                store(orow, start * 4, (ow - start).min(8) * 4, x);
-            }
-            j0 += 16;
+            let v: [m128i; 10] =
+                core::array::from_fn(|t| ld128u(taps[t], if t == 9 { 0 } else { j0 }));
+            let px: [m256i; 5] = core::array::from_fn(|k| {
+                convert_to_i16_m256i_from_u8_m128i(unpack_low_i8_m128i(v[2 * k], v[2 * k + 1]))
+            });
+            let x = stem_half(&px, &wv, &rqs, &out_q, tr);
+            store(orow, j0 * 4, (ow - j0).min(8) * 4, x);
+            j0 += 8;
         }
     }
     Some(Ok(os))
+}
+
+/// Eight stem output pixels from their five tap pairs: 32 pixel-major bytes.
+#[inline(always)]
+fn stem_half(
+    px: &[m256i; 5],
+    wv: &[[m256i; 5]; 4],
+    rqs: &[RqV; 4],
+    out_q: &Out,
+    tr: m256i,
+) -> m256i {
+    let mut q = [zeroed_m256i(); 4];
+    for (c, q) in q.iter_mut().enumerate() {
+        let mut a = rqs[c].fb;
+        for k in 0..5 {
+            a = add_i32_m256i(a, mul_i16_horizontal_add_m256i(px[k], wv[c][k]));
+        }
+        *q = rq(a, &rqs[c]);
+    }
+    // Channel-major bytes (c0 p0‥3, c1 p0‥3, … | c0 p4‥7, …), then pixel-major.
+    let ab = add_saturating_i16_m256i(pack_i32_to_i16_m256i(q[0], q[1]), out_q.zp);
+    let cd = add_saturating_i16_m256i(pack_i32_to_i16_m256i(q[2], q[3]), out_q.zp);
+    let x = pack_i16_to_i8_m256i(ab, cd);
+    let x = min_i8_m256i(max_i8_m256i(x, out_q.lo), out_q.hi);
+    shuffle_av_i8z_half_m256i(x, tr)
 }
 
 /// Stages one image row (`None`: outside the image) for [`conv3x3_image`]: stride 1, `a` =
