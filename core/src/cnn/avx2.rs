@@ -10,10 +10,10 @@
 //!   broadcast `i32`, and `P × NB` accumulators stay in registers over the reduction;
 //! - **depthwise**: a lane holds a `(pixel, channel)` of a flattened output row, its pair two
 //!   taps (tap rows interleaved bytewise, then sign-extended); the nine taps are four pairs and
-//!   one tap paired with zero. Input rows are staged once into padded rows (the zero point in
-//!   the pad, so border pixels need no special case), split into even and odd columns for
-//!   stride 2, so the taps of consecutive outputs are contiguous; at stride 2 with 4 or a
-//!   multiple of 16 channels the pair rows are built from the tensor directly;
+//!   one tap paired with zero. Input rows are staged once as pair rows (the zero point in the
+//!   pad, so border pixels need no special case): at stride 1 from the padded row and the same
+//!   row one pixel on, at stride 2 straight from the tensor's odd and even columns, so the taps
+//!   of consecutive outputs are contiguous;
 //! - **projection + residual add**: a pointwise layer whose output only feeds the in-place add
 //!   onto a skip input is run with the add applied to each packed 32-byte piece before it is
 //!   stored (over the skip input), so the projection is never written nor re-read;
@@ -29,8 +29,8 @@
 //! stack buffers goes to [`super::wide`] (each kernel returns `None` then).
 //!
 //! Stack per call (host only; this module is not compiled for the Cortex-M7): the depthwise
-//! staging is sized to the row in three classes, at most ≈ 115 KiB for Kitti-width rows
-//! (three 8 KiB-lane `i32` pair rows plus two byte rows); the 3×3 head ≈ 35 KiB, the stem
+//! staging is sized to the row in three classes, at most ≈ 105 KiB for Kitti-width rows
+//! (three 8 KiB-lane `i32` pair rows plus one byte row); the 3×3 head ≈ 35 KiB, the stem
 //! ≈ 10 KiB, pointwise ≈ 9 KiB. No buffer lives across calls.
 
 use safe_arch::*;
@@ -681,10 +681,10 @@ impl DwLayer<'_> {
         let (c, st, sets, zp8) = (self.c, self.st, self.sets, self.zp8);
         let (wv, rqs, out_q) = (self.wv, self.rqs, &self.out);
         let mut ta = [zp8; N];
-        let mut tb = [zp8; N];
         // Staged rows as sign-extended tap pairs, in a ring indexed by (iy + 1) mod 3: lane f of a
         // row holds (x0[f], x1[f]) with, stride 1, x0 the row padded by one pixel of zero point
-        // and x1 = x0 shifted by one pixel; stride 2, x0 / x1 the padded row's even / odd pixels.
+        // and x1 = x0 shifted by one pixel; stride 2, x0 / x1 the padded row's even / odd pixels
+        // (built from the tensor by `stage_pairs_s2`).
         // Taps (ky, 0), (ky, 1) of output lane f are lane f of row ky; tap (ky, 2) is lane f + c.
         let mut hp = [[0i32; N]; 3];
         let mut tag = [isize::MIN; 3];
@@ -696,14 +696,13 @@ impl DwLayer<'_> {
             ring_update(oy, st, s.h, &mut tag, |r, iy| {
                 let line = iy.map(|iy| &src[iy * row..(iy + 1) * row]);
                 let (dst, _) = hp[r][..lanes].as_chunks_mut::<8>();
-                if st == 2 && stage_pairs_s2(dst, line, s.w, c, zp8) {
+                if st == 2 {
+                    stage_pairs_s2(dst, line, s.w, c, zp8);
                     return;
                 }
-                stage(&mut ta, &mut tb, line, s.w, c, st, zp8);
-                let x1 = if st == 1 { &ta[c..] } else { &tb[..] };
+                stage(&mut ta, line, s.w, c, zp8);
                 let (x0, _) = ta.as_chunks::<16>();
-                let (x1, _) = x1.as_chunks::<16>();
-                let (dst, _) = hp[r][..lanes].as_chunks_mut::<8>();
+                let (x1, _) = ta[c..].as_chunks::<16>();
                 for (d, (a, b)) in dst.chunks_exact_mut(2).zip(x0.iter().zip(x1)) {
                     let (a, b) = (m128i::from(*a), m128i::from(*b));
                     d[0] = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(a, b)).into();
@@ -823,12 +822,12 @@ fn ring_update(
     }
 }
 
-/// Stride 2: the pair row of one input row straight from the tensor, without the byte rows
-/// of [`stage`]: lane `j·c + ch` is `(x[2j − 1][ch], x[2j][ch])`, input pixels outside the row
-/// (and every pixel of a `None` row) being the zero point. For `c = 4` (four output pixels per
-/// 16 lanes: one 32-byte window, a byte shuffle) and `c` a multiple of 16 (16 channels of one
-/// output pixel per 16 lanes: two 16-byte loads); `false` for other `c`, staged by [`stage`].
-fn stage_pairs_s2(dst: &mut [[i32; 8]], line: Option<&[i8]>, w: usize, c: usize, zp: i8) -> bool {
+/// Stride 2: the pair row of one input row straight from the tensor: lane `j·c + ch` is
+/// `(x[2j − 1][ch], x[2j][ch])`, input pixels outside the row (and every pixel of a `None` row)
+/// being the zero point. `c` a multiple of 16: 16 channels of one output pixel per 16 lanes, two
+/// 16-byte loads; `c` dividing 16: `16 / c` output pixels per 16 lanes from one 32-byte window
+/// of input pixels, each `2c`-byte group `[x(2j − 1) | x(2j)]` interleaved by a byte shuffle.
+fn stage_pairs_s2(dst: &mut [[i32; 8]], line: Option<&[i8]>, w: usize, c: usize, zp: i8) {
     let zp16 = [zp; 16];
     // Input pixel `p`'s 16 channels from `ch0` (the zero point outside the row).
     let px16 = |p: usize, ch0: usize| -> m128i {
@@ -838,126 +837,87 @@ fn stage_pairs_s2(dst: &mut [[i32; 8]], line: Option<&[i8]>, w: usize, c: usize,
             None => m128i::from(zp16),
         }
     };
-    let put = |d: &mut [[i32; 8]], a: m128i, b: m128i| {
-        if let [d0, d1] = d {
-            *d0 = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(a, b)).into();
-            *d1 = convert_to_i16_m256i_from_i8_m128i(unpack_high_i8_m128i(a, b)).into();
-        }
-    };
-    if c.is_multiple_of(16) && c > 0 {
+    if c.is_multiple_of(16) {
         // Output pixel j's 16-channel groups in turn (no index divided per group).
         let (mut j, mut ch0) = (0usize, 0);
         for d in dst.chunks_exact_mut(2) {
             // Pixel 2j − 1 wraps to a huge index for j = 0: the pad.
-            put(d, px16((2 * j).wrapping_sub(1), ch0), px16(2 * j, ch0));
+            let (a, b) = (px16((2 * j).wrapping_sub(1), ch0), px16(2 * j, ch0));
+            if let [d0, d1] = d {
+                *d0 = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(a, b)).into();
+                *d1 = convert_to_i16_m256i_from_i8_m128i(unpack_high_i8_m128i(a, b)).into();
+            }
             ch0 += 16;
             if ch0 == c {
                 (j, ch0) = (j + 1, 0);
             }
         }
-        return true;
+        return;
     }
-    if c != 4 {
-        return false;
+    match c {
+        1 => pairs_s2_window::<1>(dst, line, w, zp),
+        2 => pairs_s2_window::<2>(dst, line, w, zp),
+        4 => pairs_s2_window::<4>(dst, line, w, zp),
+        8 => pairs_s2_window::<8>(dst, line, w, zp),
+        // Unreachable: `depthwise3x3` takes only divisors and multiples of 16.
+        _ => {}
     }
-    // Each 8-byte group [x(2j−1) | x(2j)] of the window to its four pairs.
-    let pairs = m256i::from([
-        0i8, 4, 1, 5, 2, 6, 3, 7, 8, 12, 9, 13, 10, 14, 11, 15, 0, 4, 1, 5, 2, 6, 3, 7, 8, 12, 9,
-        13, 10, 14, 11, 15,
-    ]);
-    for (k, d) in dst.chunks_exact_mut(2).enumerate() {
-        // Output pixels 4k‥4k + 3 read input pixels 8k − 1‥8k + 6.
-        let p0 = 8 * k;
-        let win = match line.filter(|_| p0 >= 1 && p0 + 7 <= w) {
-            Some(l) => l.get(4 * p0 - 4..4 * p0 + 28).map(|v| {
-                let v: &[i8; 32] = v.try_into().unwrap_or(&[0; 32]);
-                m256i::from(*v)
-            }),
-            None => None,
-        };
-        let win = win.unwrap_or_else(|| {
-            let mut b = [zp; 32];
-            for (i, px) in b.as_chunks_mut::<4>().0.iter_mut().enumerate() {
-                let p = (p0 + i).wrapping_sub(1);
-                if let Some(v) = line.filter(|_| p < w).and_then(|l| l.get(4 * p..4 * p + 4)) {
-                    px.copy_from_slice(v);
-                }
-            }
-            m256i::from(b)
-        });
-        let v = shuffle_av_i8z_half_m256i(win, pairs);
-        if let [d0, d1] = d {
-            *d0 = convert_to_i16_m256i_from_i8_m128i(extract_m128i_m256i::<0>(v)).into();
-            *d1 = convert_to_i16_m256i_from_i8_m128i(extract_m128i_m256i::<1>(v)).into();
-        }
-    }
-    true
 }
 
-/// Stages one input row (`None`: outside the tensor, all zero point) for [`depthwise3x3`]:
-/// stride 1, `a` = the row padded by one pixel of `zp` on each side; stride 2, `a` = the padded
-/// row's even pixels, `b` its odd pixels (`b` is untouched at stride 1). Bytes past the row
-/// keep `zp` (set at creation).
-fn stage(a: &mut [i8], b: &mut [i8], line: Option<&[i8]>, w: usize, c: usize, st: usize, zp: i8) {
+/// [`stage_pairs_s2`] for `C` dividing 16: output pixels `(16 / C)·k‥` of lane group `k` read
+/// the 32-byte window of input pixels from `(32 / C)·k − 1`.
+fn pairs_s2_window<const C: usize>(dst: &mut [[i32; 8]], line: Option<&[i8]>, w: usize, zp: i8) {
+    // Byte t of a 128-bit half takes, of its 2C-byte group [x(2j − 1) | x(2j)], channel
+    // (t mod 2C) / 2 of the first pixel (t even) or the second (t odd).
+    let order = const {
+        let mut o = [0i8; 32];
+        let mut t = 0;
+        while t < 32 {
+            let (g, r) = ((t % 16) / (2 * C), t % (2 * C));
+            o[t] = (g * 2 * C + (r % 2) * C + r / 2) as i8;
+            t += 1;
+        }
+        o
+    };
+    let order = m256i::from(order);
+    let span = 32 / C;
+    for (k, d) in dst.chunks_exact_mut(2).enumerate() {
+        let p0 = span * k;
+        let direct = line
+            .filter(|_| p0 >= 1 && p0 - 1 + span <= w)
+            .and_then(|l| l.get(C * (p0 - 1)..C * (p0 - 1) + 32))
+            .and_then(|v| <&[i8; 32]>::try_from(v).ok());
+        let win = match direct {
+            Some(v) => m256i::from(*v),
+            None => {
+                // The row's ends: pixel by pixel, the zero point outside the row.
+                let mut b = [zp; 32];
+                for (i, px) in b.as_chunks_mut::<C>().0.iter_mut().enumerate() {
+                    let p = (p0 + i).wrapping_sub(1);
+                    if let Some(x) = line.filter(|_| p < w).and_then(|l| l.get(p * C..p * C + C)) {
+                        px.copy_from_slice(x);
+                    }
+                }
+                m256i::from(b)
+            }
+        };
+        let v = shuffle_av_i8z_half_m256i(win, order);
+        d[0] = convert_to_i16_m256i_from_i8_m128i(extract_m128i_m256i::<0>(v)).into();
+        d[1] = convert_to_i16_m256i_from_i8_m128i(extract_m128i_m256i::<1>(v)).into();
+    }
+}
+
+/// Stages one input row (`None`: outside the tensor, all zero point) at stride 1 for
+/// [`depthwise3x3`] and [`conv3x3`]: `a` = the row padded by one pixel of `zp` on each side.
+/// Bytes past the row keep `zp` (set at creation).
+fn stage(a: &mut [i8], line: Option<&[i8]>, w: usize, c: usize, zp: i8) {
     let Some(line) = line else {
         a[..(w + 2) * c].fill(zp);
-        if st == 2 {
-            b[..(w + 2) * c].fill(zp);
-        }
         return;
     };
-    if st == 1 {
-        a[..c].fill(zp);
-        a[c..(w + 1) * c].copy_from_slice(line);
-        a[(w + 1) * c..(w + 2) * c].fill(zp);
-        return;
-    }
-    // Padded pixel 0 is the pad, pixel 1 + i is the input's pixel i: a = [pad, odd inputs],
-    // b = [even inputs], each followed by a pad pixel.
     a[..c].fill(zp);
-    let ne = w.div_ceil(2); // even input pixels 0, 2, …
-    let no = w / 2; // odd input pixels 1, 3, …
-    if c == 4 {
-        let (px, _) = line.as_chunks::<4>();
-        for (j, d) in a[4..4 + 4 * no]
-            .as_chunks_mut::<4>()
-            .0
-            .iter_mut()
-            .enumerate()
-        {
-            *d = px[2 * j + 1];
-        }
-        for (j, d) in b[..4 * ne].as_chunks_mut::<4>().0.iter_mut().enumerate() {
-            *d = px[2 * j];
-        }
-    } else if c.is_multiple_of(16) {
-        // Whole 16-byte pieces (fixed-size moves, not a `memcpy` call per pixel).
-        // Pixel by pixel, so no index is divided by the pieces per pixel (a division per
-        // piece was most of a stride-2 layer's time).
-        let (src16, _) = line.as_chunks::<16>();
-        let k = c / 16;
-        let (da, _) = a[c..c + no * c].as_chunks_mut::<16>();
-        for (d, s) in da.chunks_exact_mut(k).zip(src16.chunks_exact(2 * k)) {
-            for (d, s) in d.iter_mut().zip(&s[k..]) {
-                *d = *s;
-            }
-        }
-        let (db, _) = b[..ne * c].as_chunks_mut::<16>();
-        for (d, s) in db.chunks_exact_mut(k).zip(src16.chunks(2 * k)) {
-            for (d, s) in d.iter_mut().zip(s) {
-                *d = *s;
-            }
-        }
-    } else {
-        for j in 0..no {
-            a[(1 + j) * c..(2 + j) * c].copy_from_slice(&line[(2 * j + 1) * c..(2 * j + 2) * c]);
-        }
-        for j in 0..ne {
-            b[j * c..(j + 1) * c].copy_from_slice(&line[2 * j * c..(2 * j + 1) * c]);
-        }
-    }
-    a[(1 + no) * c..(2 + no) * c].fill(zp);
-    b[ne * c..(ne + 1) * c].fill(zp);
+    a[c..(w + 1) * c].copy_from_slice(line);
+    a[(w + 1) * c..(w + 2) * c].fill(zp);
 }
 
 // ------------------------------------------------------------------------------------------
@@ -1392,7 +1352,7 @@ impl Head<'_> {
         for oy in 0..os.h {
             ring_update(oy, 1, s.h, &mut tag, |r, iy| {
                 let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + row]);
-                stage(&mut rows[r], &mut [], line, s.w, cin, 1, zp8);
+                stage(&mut rows[r], line, s.w, cin, zp8);
             });
             let rs: [&[i8]; 3] = core::array::from_fn(|ky| &rows[(oy + ky) % 3][..]);
             let orow = &mut out[oy * os.w * cout..(oy + 1) * os.w * cout];
