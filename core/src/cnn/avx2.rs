@@ -704,9 +704,7 @@ impl DwLayer<'_> {
                 let (x0, _) = ta.as_chunks::<16>();
                 let (x1, _) = ta[c..].as_chunks::<16>();
                 for (d, (a, b)) in dst.chunks_exact_mut(2).zip(x0.iter().zip(x1)) {
-                    let (a, b) = (m128i::from(*a), m128i::from(*b));
-                    d[0] = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(a, b)).into();
-                    d[1] = convert_to_i16_m256i_from_i8_m128i(unpack_high_i8_m128i(a, b)).into();
+                    put_pairs(d, m128i::from(*a), m128i::from(*b));
                 }
             });
             // Per ky the pair rows at lane 0 and lane c, as 8-lane chunks cut to one length.
@@ -842,11 +840,7 @@ fn stage_pairs_s2(dst: &mut [[i32; 8]], line: Option<&[i8]>, w: usize, c: usize,
         let (mut j, mut ch0) = (0usize, 0);
         for d in dst.chunks_exact_mut(2) {
             // Pixel 2j − 1 wraps to a huge index for j = 0: the pad.
-            let (a, b) = (px16((2 * j).wrapping_sub(1), ch0), px16(2 * j, ch0));
-            if let [d0, d1] = d {
-                *d0 = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(a, b)).into();
-                *d1 = convert_to_i16_m256i_from_i8_m128i(unpack_high_i8_m128i(a, b)).into();
-            }
+            put_pairs(d, px16((2 * j).wrapping_sub(1), ch0), px16(2 * j, ch0));
             ch0 += 16;
             if ch0 == c {
                 (j, ch0) = (j + 1, 0);
@@ -861,6 +855,15 @@ fn stage_pairs_s2(dst: &mut [[i32; 8]], line: Option<&[i8]>, w: usize, c: usize,
         8 => pairs_s2_window::<8>(dst, line, w, zp),
         // Unreachable: `depthwise3x3` takes only divisors and multiples of 16.
         _ => {}
+    }
+}
+
+/// Sixteen pair lanes `(a[i], b[i])`, sign-extended to `i16`, into the two 8-lane pieces `d`.
+#[inline(always)]
+fn put_pairs(d: &mut [[i32; 8]], a: m128i, b: m128i) {
+    if let [d0, d1] = d {
+        *d0 = convert_to_i16_m256i_from_i8_m128i(unpack_low_i8_m128i(a, b)).into();
+        *d1 = convert_to_i16_m256i_from_i8_m128i(unpack_high_i8_m128i(a, b)).into();
     }
 }
 
@@ -1015,25 +1018,27 @@ pub fn conv3x3_image(
                     m128i::from([u64::from_le_bytes(r[j]), 0])
                 })
             });
-            let px: [m256i; 5] = core::array::from_fn(|k| {
-                convert_to_i16_m256i_from_u8_m128i(unpack_low_i8_m128i(v[2 * k], v[2 * k + 1]))
-            });
-            store_unaligned_m256i(o, stem_half(&px, &wv, &rqs, &out_q, tr));
+            store_unaligned_m256i(o, stem_half(&tap_pairs(&v), &wv, &rqs, &out_q, tr));
         }
         // The rest of the row, 8 pixels at a time, the last block cut to the row.
         let mut j0 = 8 * fast;
         while j0 < ow {
             let v: [m128i; 10] =
                 core::array::from_fn(|t| ld128u(taps[t], if t == 9 { 0 } else { j0 }));
-            let px: [m256i; 5] = core::array::from_fn(|k| {
-                convert_to_i16_m256i_from_u8_m128i(unpack_low_i8_m128i(v[2 * k], v[2 * k + 1]))
-            });
-            let x = stem_half(&px, &wv, &rqs, &out_q, tr);
+            let x = stem_half(&tap_pairs(&v), &wv, &rqs, &out_q, tr);
             store(orow, j0 * 4, (ow - j0).min(8) * 4, x);
             j0 += 8;
         }
     }
     Some(Ok(os))
+}
+
+/// The five tap pairs of eight stem pixels from the low eight bytes of each tap vector.
+#[inline(always)]
+fn tap_pairs(v: &[m128i; 10]) -> [m256i; 5] {
+    core::array::from_fn(|k| {
+        convert_to_i16_m256i_from_u8_m128i(unpack_low_i8_m128i(v[2 * k], v[2 * k + 1]))
+    })
 }
 
 /// Eight stem output pixels from their five tap pairs: 32 pixel-major bytes.
