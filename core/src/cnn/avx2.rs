@@ -13,7 +13,9 @@
 //!   one tap paired with zero. Input rows are staged once as pair rows (the zero point in the
 //!   pad, so border pixels need no special case): at stride 1 from the padded row and the same
 //!   row one pixel on, at stride 2 straight from the tensor's odd and even columns, so the taps
-//!   of consecutive outputs are contiguous;
+//!   of consecutive outputs are contiguous. At stride 1 two output rows are computed a pass
+//!   over their four input rows, so each pair piece, weight and requantisation vector loaded
+//!   serves both;
 //! - **projection + residual add**: a pointwise layer whose output only feeds the in-place add
 //!   onto a skip input is run with the add applied to each packed 32-byte piece before it is
 //!   stored (over the skip input), so the projection is never written nor re-read;
@@ -29,9 +31,9 @@
 //! stack buffers goes to [`super::wide`] (each kernel returns `None` then).
 //!
 //! Stack per call (host only; this module is not compiled for the Cortex-M7): the depthwise
-//! staging is sized to the row in three classes, at most ≈ 105 KiB for Kitti-width rows
-//! (three 8 KiB-lane `i32` pair rows plus one byte row); the 3×3 head ≈ 35 KiB, the stem
-//! ≈ 10 KiB, pointwise ≈ 9 KiB. No buffer lives across calls.
+//! staging is sized to the row in three classes, at most ≈ 137 KiB for Kitti-width rows
+//! (stride 1: four 8 KiB-lane `i32` pair rows plus one byte row; stride 2: three pair rows);
+//! the 3×3 head ≈ 35 KiB, the stem ≈ 10 KiB, pointwise ≈ 9 KiB. No buffer lives across calls.
 
 use safe_arch::*;
 
@@ -678,13 +680,20 @@ struct DwLayer<'a> {
 
 impl DwLayer<'_> {
     fn run<const N: usize>(&self, src: &[i8], s: Shape, os: Shape, out: &mut [i8]) {
-        let (c, st, sets, zp8) = (self.c, self.st, self.sets, self.zp8);
+        if self.st == 1 {
+            self.run_s1::<N>(src, s, os, out);
+        } else {
+            self.run_s2::<N>(src, s, os, out);
+        }
+    }
+
+    /// Stride 2, one output row a pass.
+    fn run_s2<const N: usize>(&self, src: &[i8], s: Shape, os: Shape, out: &mut [i8]) {
+        let (c, sets, zp8) = (self.c, self.sets, self.zp8);
         let (wv, rqs, out_q) = (self.wv, self.rqs, &self.out);
-        let mut ta = [zp8; N];
         // Staged rows as sign-extended tap pairs, in a ring indexed by (iy + 1) mod 3: lane f of a
-        // row holds (x0[f], x1[f]) with, stride 1, x0 the row padded by one pixel of zero point
-        // and x1 = x0 shifted by one pixel; stride 2, x0 / x1 the padded row's even / odd pixels
-        // (built from the tensor by `stage_pairs_s2`).
+        // row holds (x0[f], x1[f]), x0 / x1 the padded row's even / odd pixels (built from the
+        // tensor by `stage_pairs_s2`).
         // Taps (ky, 0), (ky, 1) of output lane f are lane f of row ky; tap (ky, 2) is lane f + c.
         let mut hp = [[0i32; N]; 3];
         let mut tag = [isize::MIN; 3];
@@ -693,23 +702,14 @@ impl DwLayer<'_> {
         let nch = flat.div_ceil(16);
         let lanes = (16 * nch + c).div_ceil(16) * 16;
         for oy in 0..os.h {
-            ring_update(oy, st, s.h, &mut tag, |r, iy| {
+            ring_update(oy, 2, s.h, &mut tag, |r, iy| {
                 let line = iy.map(|iy| &src[iy * row..(iy + 1) * row]);
                 let (dst, _) = hp[r][..lanes].as_chunks_mut::<8>();
-                if st == 2 {
-                    stage_pairs_s2(dst, line, s.w, c, zp8);
-                    return;
-                }
-                stage(&mut ta, line, s.w, c, zp8);
-                let (x0, _) = ta.as_chunks::<16>();
-                let (x1, _) = ta[c..].as_chunks::<16>();
-                for (d, (a, b)) in dst.chunks_exact_mut(2).zip(x0.iter().zip(x1)) {
-                    put_pairs(d, m128i::from(*a), m128i::from(*b));
-                }
+                stage_pairs_s2(dst, line, s.w, c, zp8);
             });
             // Per ky the pair rows at lane 0 and lane c, as 8-lane chunks cut to one length.
             let pr: [&[[i32; 8]]; 6] = core::array::from_fn(|t| {
-                let rr = &hp[(oy * st + t / 2) % 3];
+                let rr = &hp[(2 * oy + t / 2) % 3];
                 let off = if t % 2 == 0 { 0 } else { c };
                 let (ch, _) = rr[off..].as_chunks::<8>();
                 ch.get(..2 * nch).unwrap_or(&[])
@@ -758,6 +758,123 @@ impl DwLayer<'_> {
     }
 }
 
+impl DwLayer<'_> {
+    /// Stride 1, two output rows a pass: rows `oy` and `oy + 1` read the four input rows
+    /// `oy − 1 ‥ oy + 2`, so each staged pair piece, weight vector and requantisation parameter
+    /// loaded serves both (8 pair loads per 16 lanes of two rows, where one row at a time takes
+    /// 6 per row); the load ports bound this loop on CPUs with two `vpmaddwd` ports.
+    fn run_s1<const N: usize>(&self, src: &[i8], s: Shape, os: Shape, out: &mut [i8]) {
+        let (c, sets, zp8) = (self.c, self.sets, self.zp8);
+        let (wv, rqs, out_q) = (self.wv, self.rqs, &self.out);
+        let mut ta = [zp8; N];
+        // Staged rows as sign-extended tap pairs, in a ring indexed by (iy + 1) mod 4: lane f of
+        // a row holds (x0[f], x1[f]), x0 the row padded by one pixel of zero point and x1 = x0
+        // shifted by one pixel. Taps (ky, 0), (ky, 1) of output lane f are lane f of kernel row
+        // ky's pair row; tap (ky, 2) is lane f + c.
+        let mut hp = [[0i32; N]; 4];
+        let mut tag = [isize::MIN; 4];
+        let flat = os.w * c;
+        let row = s.w * c;
+        let nch = flat.div_ceil(16);
+        let lanes = (16 * nch + c).div_ceil(16) * 16;
+        let next = |g: usize| if g + 1 == sets { 0 } else { g + 1 };
+        for oy in (0..os.h).step_by(2) {
+            ring_update(oy, 1, s.h, &mut tag, |r, iy| {
+                let line = iy.map(|iy| &src[iy * row..(iy + 1) * row]);
+                let (dst, _) = hp[r][..lanes].as_chunks_mut::<8>();
+                stage(&mut ta, line, s.w, c, zp8);
+                let (x0, _) = ta.as_chunks::<16>();
+                let (x1, _) = ta[c..].as_chunks::<16>();
+                for (d, (a, b)) in dst.chunks_exact_mut(2).zip(x0.iter().zip(x1)) {
+                    put_pairs(d, m128i::from(*a), m128i::from(*b));
+                }
+            });
+            // Per input row r (oy − 1 + r) the pair rows at lane 0 and lane c, as 16-lane
+            // pieces cut to one length.
+            let pr: [&[[[i32; 8]; 2]]; 8] = core::array::from_fn(|t| {
+                let rr = &hp[(oy + t / 2) % 4];
+                let off = if t % 2 == 0 { 0 } else { c };
+                rr[off..].as_chunks::<8>().0.as_chunks::<2>().0
+            });
+            let n = pr.iter().map(|t| t.len()).min().unwrap_or(0).min(nch);
+            let (ra, rb) = out[oy * flat..].split_at_mut(flat);
+            // The second row is computed past the last output row too (from the zero-point pad
+            // below the tensor), and not stored.
+            let rb = rb.get_mut(..flat).unwrap_or(&mut []);
+            let (a16, _) = ra.as_chunks_mut::<16>();
+            let mut g = 0;
+            let mut i = 0;
+            if rb.len() == flat {
+                let (b16, _) = rb.as_chunks_mut::<16>();
+                let whole = n.min(a16.len());
+                let p: [&[[[i32; 8]; 2]]; 8] = pr.map(|t| t.get(..whole).unwrap_or(&[]));
+                let [p0, p1, p2, p3, p4, p5, p6, p7] = p;
+                let rows = p0
+                    .iter()
+                    .zip(p1)
+                    .zip(p2)
+                    .zip(p3)
+                    .zip(p4)
+                    .zip(p5)
+                    .zip(p6)
+                    .zip(p7);
+                for ((oa, ob), (((((((x0, x1), x2), x3), x4), x5), x6), x7)) in
+                    a16.iter_mut().zip(b16.iter_mut()).zip(rows)
+                {
+                    let x = [x0, x1, x2, x3, x4, x5, x6, x7];
+                    let t: [i8; 32] = dw_rows2(&x, &wv[g & 3], &rqs[g & 3], out_q).into();
+                    oa.copy_from_slice(&t[..16]);
+                    ob.copy_from_slice(&t[16..]);
+                    g = next(g);
+                    i += 1;
+                }
+            }
+            // The rest (the row's ragged last chunk, or every chunk of a lone last row).
+            while i < n {
+                // `i < n`, every row's piece count: the zero piece is never taken.
+                let x: [&[[i32; 8]; 2]; 8] =
+                    core::array::from_fn(|t| pr[t].get(i).unwrap_or(&[[0; 8]; 2]));
+                let t: [i8; 32] = dw_rows2(&x, &wv[g & 3], &rqs[g & 3], out_q).into();
+                let f0 = 16 * i;
+                let m = (flat - f0).min(16);
+                if let Some(d) = ra.get_mut(f0..f0 + m) {
+                    d.copy_from_slice(&t[..m]);
+                }
+                if let Some(d) = rb.get_mut(f0..f0 + m) {
+                    d.copy_from_slice(&t[16..16 + m]);
+                }
+                g = next(g);
+                i += 1;
+            }
+        }
+    }
+}
+
+/// One 16-lane chunk of two output rows a and b (stride 1): `x[2r]`, `x[2r + 1]` are the pair
+/// pieces at lane 0 and lane c of input row r (row a's kernel row r, row b's r − 1). Returns
+/// the chunk packed: row a's 16 bytes, then row b's.
+#[inline(always)]
+fn dw_rows2(x: &[&[[i32; 8]; 2]; 8], wg: &[[[m256i; 2]; 2]; 3], rg: &[RqV; 2], out: &Out) -> m256i {
+    let mut q = [zeroed_m256i(); 4];
+    for h in 0..2 {
+        let (mut a, mut b) = (rg[h].fb, rg[h].fb);
+        for j in 0..2 {
+            for r in 0..4 {
+                let v = m256i::from(x[2 * r + j][h]);
+                if r < 3 {
+                    a = add_i32_m256i(a, mul_i16_horizontal_add_m256i(v, wg[r][j][h]));
+                }
+                if r > 0 {
+                    b = add_i32_m256i(b, mul_i16_horizontal_add_m256i(v, wg[r - 1][j][h]));
+                }
+            }
+        }
+        q[h] = rq(a, &rg[h]);
+        q[2 + h] = rq(b, &rg[h]);
+    }
+    out.pack4(q[0], q[1], q[2], q[3])
+}
+
 /// One 16-lane chunk `i` of a depthwise output row: per kernel row, the pair (kx 0, 1) and the
 /// tap kx 2 with a zero weight beside it, each one `vpmaddwd` per eight lanes.
 #[inline(always)]
@@ -799,20 +916,21 @@ fn dw_pair<const K: usize>(
     (rq(a[0], &rg[0]), rq(a[1], &rg[1]))
 }
 
-/// The three input rows of output row `oy` (stride `st`, input height `h`) live in a ring of
-/// three slots, slot `(iy + 1) mod 3` for row `iy`; calls `load(slot, row)` for each not staged
+/// The `R` input rows from `oy·st − 1` on (the three of output row `oy`, stride `st`; at stride
+/// 1 with `R = 4`, those of output rows `oy` and `oy + 1`; input height `h`) live in a ring of
+/// `R` slots, slot `(iy + 1) mod R` for row `iy`; calls `load(slot, row)` for each not staged
 /// there yet (`row` is `None` for the padding rows above and below the tensor).
 #[inline(always)]
-fn ring_update(
+fn ring_update<const R: usize>(
     oy: usize,
     st: usize,
     h: usize,
-    tag: &mut [isize; 3],
+    tag: &mut [isize; R],
     mut load: impl FnMut(usize, Option<usize>),
 ) {
-    for ky in 0..3 {
+    for ky in 0..R {
         let iy = (oy * st + ky) as isize - 1;
-        let r = (iy + 1) as usize % 3;
+        let r = (iy + 1) as usize % R;
         if tag[r] != iy {
             tag[r] = iy;
             load(r, (iy >= 0 && (iy as usize) < h).then_some(iy as usize));
