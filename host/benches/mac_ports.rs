@@ -2,8 +2,9 @@
 //! `vpmaddwd` (the int8 kernels' 16 multiply-accumulates: 8 lanes × an `i16` pair), `vpmuludq`
 //! (their requantisation) and `vfmadd231ps` (tract's f32 kernels: 8 multiply-accumulates), each
 //! as twelve independent chains so latency does not limit it, and `vpmaddwd` + `vpmuludq`
-//! interleaved (whether they share an execution port); then `vpmaddwd` and FMAs mixed in one
-//! loop, as a hybrid kernel (some outputs in `i16` pairs, the others in exact `f32`) would
+//! interleaved (whether they share an execution port); then the int8 kernels' step (`vpmaddwd`
+//! on an input read from memory, its product added into one of twelve accumulators), and
+//! `vpmaddwd` and FMAs mixed in one loop, as a hybrid kernel (some outputs in `i16` pairs, the others in exact `f32`) would
 //! issue them; then `vpmaddubsw` (32 `u8 × i8` products summed in saturating `i16` pairs), alone,
 //! interleaved with `vpmaddwd`, and as the step a kernel on it would take (`vpmaddubsw`, then its
 //! pairs widened to `i32` by `vpmaddwd` against ones or by shifts, then added). Prints nanoseconds per instruction and multiply-accumulates per nanosecond; no
@@ -70,12 +71,21 @@ fn main() {
     /// multiply-accumulates per ns, best of five.
     fn mix<const NI: usize, const NF: usize, const ACC: bool>(b: m256i, g: m256) -> f64 {
         let rounds = ROUNDS * CHAINS / NI.max(NF);
+        // With `ACC`, each product's input is read from memory (as the kernels' pair rows and
+        // broadcasts are), so only the `vpaddd` chains through the accumulator: a product fed by
+        // its own accumulator would make `vpmaddwd`'s latency, not its ports, the limit.
+        let xs = [set_splat_i32_m256i(0x0002_0001); 12];
         let ns_per_unit = time(|| {
             let mut a = [set_splat_i32_m256i(1); NI];
             let mut f = [set_splat_m256(1.0); NF];
             for _ in 0..rounds {
-                for v in a.iter_mut() {
-                    let p = mul_i16_horizontal_add_m256i(*v, b);
+                let xs = black_box(&xs);
+                for (i, v) in a.iter_mut().enumerate() {
+                    let p = if ACC {
+                        mul_i16_horizontal_add_m256i(xs[i % 12], b)
+                    } else {
+                        mul_i16_horizontal_add_m256i(*v, b)
+                    };
                     *v = if ACC { add_i32_m256i(*v, p) } else { p };
                 }
                 for v in f.iter_mut() {
@@ -121,8 +131,16 @@ fn main() {
         let lo = shr_imm_i32_m256i::<16>(shl_imm_u32_m256i::<16>(x));
         add_i32_m256i(add_i32_m256i(acc, lo), shr_imm_i32_m256i::<16>(x))
     });
+    /// What an interleaved loop's time per instruction says of two instructions' ports.
+    fn ports(mixed: f64, x: f64, y: f64) -> &'static str {
+        if mixed > 0.8 * x.max(y) {
+            "≈ either alone: they share their ports"
+        } else {
+            "faster than either alone: they issue on different ports"
+        }
+    }
     let peak_i = mix::<6, 0, false>(b, g);
-    let kern_i = mix::<6, 0, true>(b, g);
+    let kern_i = mix::<12, 0, true>(b, g);
     let co = mix::<6, 6, false>(b, g);
     let hy11 = mix::<6, 6, true>(b, g);
     let hy64 = mix::<6, 4, true>(b, g);
@@ -133,7 +151,10 @@ fn main() {
         16.0 / madd
     );
     println!("  vpmuludq             {muludq:.3}");
-    println!("  vpmaddwd + vpmuludq  {mixed:.3}   (interleaved; ≈ either alone: one port)");
+    println!(
+        "  vpmaddwd + vpmuludq  {mixed:.3}   (interleaved; {})",
+        ports(mixed, madd, muludq)
+    );
     println!(
         "  vfmadd231ps          {fma:.3}   ({:.1} f32 MACs/ns)",
         8.0 / fma
@@ -142,10 +163,17 @@ fn main() {
         "peak MAC rate int8 (vpmaddwd) / f32 (FMA): {:.2}",
         (16.0 / madd) / (8.0 / fma)
     );
-    println!("mixed, multiply-accumulates per ns (six chains each):");
+    println!("mixed, multiply-accumulates per ns (six chains of each unless marked):");
     println!("  vpmaddwd alone                               {peak_i:.1}");
-    println!("  vpmaddwd + vpaddd (the kernels' step)        {kern_i:.1}");
-    println!("  vpmaddwd : FMA 1:1, no accumulate            {co:.1}   (co-issue on two ports)");
+    println!("  vpmaddwd + vpaddd (the kernels' step, 12)    {kern_i:.1}");
+    println!(
+        "  vpmaddwd : FMA 1:1, no accumulate            {co:.1}   ({})",
+        if co > 1.1 * peak_i {
+            "more than vpmaddwd alone: the two co-issue"
+        } else {
+            "no more than vpmaddwd alone: no co-issue"
+        }
+    );
     println!("  vpmaddwd + vpaddd : FMA 1:1 (a hybrid tile)  {hy11:.1}");
     println!("  vpmaddwd + vpaddd : FMA 6:4                  {hy64:.1}");
     println!("  vpmaddwd + vpaddd : FMA 6:1                  {hy61:.1}");
@@ -159,7 +187,8 @@ fn main() {
         32.0 / maddubs
     );
     println!(
-        "  vpmaddubsw + vpmaddwd          {maddubs_wd:.3} ns   (interleaved; ≈ either alone: one port)"
+        "  vpmaddubsw + vpmaddwd          {maddubs_wd:.3} ns   (interleaved; {})",
+        ports(maddubs_wd, maddubs, madd)
     );
     println!(
         "  vpmaddubsw, vpmaddwd by ones, vpaddd (a u8 kernel's step)  {u8_madd:.1} MACs/ns \
