@@ -687,6 +687,19 @@ impl DwLayer<'_> {
         }
     }
 
+    /// Bytes of an output row and of an input row, the output row's 16-lane chunks, and the
+    /// lanes of a staged pair row (those chunks plus the `c` lanes of tap kx 2, whole chunks).
+    fn geometry(&self, s: Shape, os: Shape) -> (usize, usize, usize, usize) {
+        let flat = os.w * self.c;
+        let nch = flat.div_ceil(16);
+        (
+            flat,
+            s.w * self.c,
+            nch,
+            (16 * nch + self.c).div_ceil(16) * 16,
+        )
+    }
+
     /// Stride 2, one output row a pass.
     fn run_s2<const N: usize>(&self, src: &[i8], s: Shape, os: Shape, out: &mut [i8]) {
         let (c, sets, zp8) = (self.c, self.sets, self.zp8);
@@ -697,10 +710,7 @@ impl DwLayer<'_> {
         // Taps (ky, 0), (ky, 1) of output lane f are lane f of row ky; tap (ky, 2) is lane f + c.
         let mut hp = [[0i32; N]; 3];
         let mut tag = [isize::MIN; 3];
-        let flat = os.w * c;
-        let row = s.w * c;
-        let nch = flat.div_ceil(16);
-        let lanes = (16 * nch + c).div_ceil(16) * 16;
+        let (flat, row, nch, lanes) = self.geometry(s, os);
         for oy in 0..os.h {
             ring_update(oy, 2, s.h, &mut tag, |r, iy| {
                 let line = iy.map(|iy| &src[iy * row..(iy + 1) * row]);
@@ -773,10 +783,7 @@ impl DwLayer<'_> {
         // ky's pair row; tap (ky, 2) is lane f + c.
         let mut hp = [[0i32; N]; 4];
         let mut tag = [isize::MIN; 4];
-        let flat = os.w * c;
-        let row = s.w * c;
-        let nch = flat.div_ceil(16);
-        let lanes = (16 * nch + c).div_ceil(16) * 16;
+        let (flat, row, nch, lanes) = self.geometry(s, os);
         let next = |g: usize| if g + 1 == sets { 0 } else { g + 1 };
         for oy in (0..os.h).step_by(2) {
             ring_update(oy, 1, s.h, &mut tag, |r, iy| {
