@@ -766,9 +766,7 @@ impl DwLayer<'_> {
             }
         }
     }
-}
 
-impl DwLayer<'_> {
     /// Stride 1, two output rows a pass: rows `oy` and `oy + 1` read the four input rows
     /// `oy − 1 ‥ oy + 2`, so each staged pair piece, weight vector and requantisation parameter
     /// loaded serves both (8 pair loads per 16 lanes of two rows, where one row at a time takes
