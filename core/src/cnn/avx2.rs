@@ -38,7 +38,7 @@
 use safe_arch::*;
 
 use super::ops::{self, w8, KernelError, Layer, Shape};
-use super::quant::Multiplier;
+use super::quant::{self, Multiplier, Narrow};
 
 /// Widest layer (channels in or out) these kernels take.
 pub const MAX_CHANNELS: usize = 64;
@@ -56,7 +56,9 @@ const MAX_PW_VECS: usize = MAX_CHANNELS / 2 * MAX_VECS;
 
 /// Eight-lane requantisation parameters: folded bias, Q31 mantissa, the mantissa of the
 /// neighbouring lane (for the odd lanes' `vpmuludq`), and the rounding as one shift:
-/// `((k >> sh) + 1) >> 1 = (k + 2^sh) >> (sh + 1)` with `sh = s − 32`.
+/// `((k >> sh) + 1) >> 1 = (k + 2^sh) >> (sh + 1)` with `sh = s − 32`. For a narrow layer
+/// ([`Narrow`]): the narrow mantissa, `rnd = 2^(k−1) + z·2^k` (the output zero point folded in)
+/// and `sh1 = k`; `mant_sw` unused.
 #[derive(Clone, Copy)]
 struct RqV {
     fb: m256i,
@@ -89,30 +91,88 @@ fn all_hi(layer: &Layer<'_>, n: usize) -> bool {
         && (0..n).all(|c| s_of(layer.channels.get(c).1) >= 32)
 }
 
-/// The parameters of eight lanes, lane `l` carrying channel `ch(l)` with folded bias `fb(c)`.
-fn rq_lanes(layer: &Layer<'_>, fb: &impl Fn(usize) -> i32, ch: impl Fn(usize) -> usize) -> RqV {
+/// Every channel's narrow multiplier, if the layer has one for each (`bound(c)`: channel `c`'s
+/// accumulator bound, [`quant::acc_bound`]): its outputs are then requantised with 32-bit
+/// products (the exporter chooses such multipliers, [`Multiplier::for_bound`]).
+type Narrows = [Narrow; MAX_CHANNELS];
+
+fn narrows(layer: &Layer<'_>, n: usize, bound: impl Fn(usize) -> u64) -> Option<Narrows> {
+    let mut r = [Narrow { mant: 0, k: 1 }; MAX_CHANNELS];
+    for (c, v) in r.iter_mut().enumerate().take(n) {
+        *v = quant::narrow(layer.channels.get(c).1, bound(c))?;
+    }
+    Some(r)
+}
+
+/// [`narrows`] of a layer's `n` output channels with `per` weights each, laid out `[c][per]`
+/// (pointwise, 3×3 convolution) or, `depthwise`, `[per][c]`; inputs of magnitude `≤ x_max`.
+pub(crate) fn layer_narrows(
+    layer: &Layer<'_>,
+    n: usize,
+    per: usize,
+    depthwise: bool,
+    x_max: u64,
+) -> Option<Narrows> {
+    let w = layer.weights;
+    narrows(layer, n, |c| {
+        let at = |i: usize| if depthwise { i * n + c } else { c * per + i };
+        let ws = (0..per).map(|i| w.get(at(i)).map_or(0, |&v| v as i8));
+        quant::acc_bound(layer.channels.get(c).0, layer.in_zp, ws, x_max)
+    })
+}
+
+/// The parameters of eight lanes, lane `l` carrying channel `ch(l)` with folded bias `fb(c)`;
+/// with `nar`, of the narrow requantisation (and the layer's output zero point folded in).
+fn rq_lanes(
+    layer: &Layer<'_>,
+    fb: &impl Fn(usize) -> i32,
+    ch: impl Fn(usize) -> usize,
+    nar: Option<&Narrows>,
+) -> RqV {
     let (mut b, mut m, mut ms, mut s) = ([0i32; 8], [0i32; 8], [0i32; 8], [0i32; 8]);
+    let z = i32::from(layer.out.zero_point);
+    let mut rnd = [0i32; 8];
     for l in 0..8 {
         let c = ch(l);
         let (_, mc) = layer.channels.get(c);
         let (_, mn) = layer.channels.get(ch(l ^ 1));
         b[l] = fb(c);
-        m[l] = mc.mantissa;
-        ms[l] = mn.mantissa;
-        s[l] = s_of(mc) - 32 + 1;
+        if let Some(nv) = nar {
+            let n = nv[c];
+            m[l] = n.mant;
+            s[l] = n.k as i32;
+            rnd[l] = (1i32 << (n.k - 1)) + (z << n.k);
+        } else {
+            m[l] = mc.mantissa;
+            ms[l] = mn.mantissa;
+            s[l] = s_of(mc) - 32 + 1;
+            rnd[l] = 1i32 << (s[l] - 1);
+        }
     }
     RqV {
         fb: m256i::from(b),
         mant: m256i::from(m),
         mant_sw: m256i::from(ms),
-        rnd: m256i::from(s.map(|v| 1i32 << (v - 1))),
+        rnd: m256i::from(rnd),
         sh1: m256i::from(s),
     }
 }
 
-/// `super::wide::rq_hi` on eight lanes: `acc` already holds the folded bias.
+/// Eight lanes requantised (`acc` already holds the folded bias): `N`, a narrow layer, by
+/// [`Narrow::requantize_plus`] (the output zero point added); otherwise
+/// `super::wide::rq_hi` (the zero point added by [`Out::pack4`]).
 #[inline(always)]
-fn rq(acc: m256i, r: &RqV) -> m256i {
+fn rq<const N: bool>(acc: m256i, r: &RqV) -> m256i {
+    if N {
+        // |acc·mant| < 2³¹ (the narrow bound): the low word of the product is exact.
+        let p = mul_i32_keep_low_m256i(acc, r.mant);
+        let p = add_i32_m256i(p, shr_imm_i32_m256i::<31>(acc));
+        // `k ≤ 23`; the mask tells LLVM so.
+        return shr_each_i32_m256i(
+            add_i32_m256i(p, r.rnd),
+            bitand_m256i(r.sh1, set_splat_i32_m256i(31)),
+        );
+    }
     let ax = abs_i32_m256i(acc);
     let pe = mul_u64_low_bits_m256i(ax, r.mant);
     let po = mul_u64_low_bits_m256i(shr_imm_u64_m256i::<32>(ax), r.mant_sw);
@@ -144,13 +204,21 @@ impl Out {
         }
     }
 
-    /// Four vectors of requantised `i32` → 32 bytes `a0‥7 b0‥7 c0‥7 d0‥7`, zero point added and
-    /// clamped. `|q| < 2³⁰`, so the saturating packs only move values already outside the
-    /// clamp, which then lands them on the same bound as the reference's `i32` clamp.
+    /// Four vectors of requantised `i32` → 32 bytes `a0‥7 b0‥7 c0‥7 d0‥7`, zero point added
+    /// (`N`: already in them) and clamped. `|q| < 2³¹`, so the saturating packs only move values
+    /// already outside the clamp, which then lands them on the same bound as the reference's
+    /// `i32` clamp.
     #[inline(always)]
-    fn pack4(&self, a: m256i, b: m256i, c: m256i, d: m256i) -> m256i {
-        let ab = add_saturating_i16_m256i(pack_i32_to_i16_m256i(a, b), self.zp);
-        let cd = add_saturating_i16_m256i(pack_i32_to_i16_m256i(c, d), self.zp);
+    fn pack4<const N: bool>(&self, a: m256i, b: m256i, c: m256i, d: m256i) -> m256i {
+        let (ab, cd) = (pack_i32_to_i16_m256i(a, b), pack_i32_to_i16_m256i(c, d));
+        let (ab, cd) = if N {
+            (ab, cd)
+        } else {
+            (
+                add_saturating_i16_m256i(ab, self.zp),
+                add_saturating_i16_m256i(cd, self.zp),
+            )
+        };
         let x = pack_i16_to_i8_m256i(ab, cd);
         let x = shuffle_av_i32_all_m256i(x, m256i::from([0i32, 4, 1, 5, 2, 6, 3, 7]));
         min_i8_m256i(max_i8_m256i(x, self.lo), self.hi)
@@ -263,9 +331,10 @@ fn pointwise_impl(
             .fold(0i32, |t, &v| t.wrapping_add(w8(v)));
         layer.channels.get(co).0.wrapping_sub(zp.wrapping_mul(ws))
     };
+    let nar = layer_narrows(layer, cout, cin, false, quant::X_MAX_I8);
     let mut rqs = [RqV::zero(); MAX_VECS];
     for (j, r) in rqs[..nb].iter_mut().enumerate() {
-        *r = rq_lanes(layer, &fb, |l| 8 * j + l);
+        *r = rq_lanes(layer, &fb, |l| 8 * j + l, nar.as_ref());
     }
     // wv[k·nb + j], lane l: (w[8j + l][2k], w[8j + l][2k + 1]).
     let mut wv = [zeroed_m256i(); MAX_PW_VECS];
@@ -285,39 +354,33 @@ fn pointwise_impl(
         }
     }
     let n = s.h * s.w;
-    let g = Pw {
-        res,
-        src: &src[..n * cin],
-        cin,
-        kp,
-        nb,
-        cout,
-        wv: &wv[..kp * nb],
-        rq: &rqs,
-        out: Out::new(layer),
-    };
     let out = &mut out[..n * cout];
-    let mut b0 = 0;
-    while b0 < nb {
-        let left = nb - b0;
-        b0 += match left {
-            // Accumulators P·NB, plus NB weights (shared by the P pixels) and a broadcast,
-            // within AVX2's sixteen registers (a spilling tile measured 1.5× slower).
-            // Six blocks (48 channels) as one pixel-wide tile: each pixel's outputs are then a
-            // 32- and a 16-byte store, where two 3 × 2 tiles stored two 24-byte pieces each
-            // (37.4 against 39.2 µs for the Qvga expansion; 6 × 2 measured 42 µs).
-            6 => g.run::<6, 1>(b0, out),
-            7.. => g.run::<3, 2>(b0, out),
-            4 | 5 => g.run::<4, 2>(b0, out),
-            3 => g.run::<3, 3>(b0, out),
-            2 => g.run::<2, 4>(b0, out),
-            _ => g.run::<1, 8>(b0, out),
+    macro_rules! pw {
+        ($n:literal) => {
+            Pw::<$n> {
+                res,
+                src: &src[..n * cin],
+                cin,
+                kp,
+                nb,
+                cout,
+                wv: &wv[..kp * nb],
+                rq: &rqs,
+                out: Out::new(layer),
+            }
+            .run_all(out)
         };
+    }
+    if nar.is_some() {
+        pw!(true);
+    } else {
+        pw!(false);
     }
     Some(Ok(os))
 }
 
-struct Pw<'a> {
+/// A pointwise layer prepared for [`pointwise_impl`]; `N`: requantised narrow ([`rq`]).
+struct Pw<'a, const N: bool> {
     /// The residual add fused into the stores, if any: `out` holds the skip input `a`, and each
     /// piece `v` of the projection is stored as `a + v`.
     res: Option<AddV>,
@@ -331,7 +394,30 @@ struct Pw<'a> {
     out: Out,
 }
 
-impl Pw<'_> {
+impl<const N: bool> Pw<'_, N> {
+    /// Every output block of every pixel, in register tiles sized to the blocks left.
+    fn run_all(&self, out: &mut [i8]) {
+        let g = self;
+        let nb = self.nb;
+        let mut b0 = 0;
+        while b0 < nb {
+            let left = nb - b0;
+            b0 += match left {
+                // Accumulators P·NB, plus NB weights (shared by the P pixels) and a broadcast,
+                // within AVX2's sixteen registers (a spilling tile measured 1.5× slower).
+                // Six blocks (48 channels) as one pixel-wide tile: each pixel's outputs are then a
+                // 32- and a 16-byte store, where two 3 × 2 tiles stored two 24-byte pieces each
+                // (37.4 against 39.2 µs for the Qvga expansion; 6 × 2 measured 42 µs).
+                6 => g.run::<6, 1>(b0, out),
+                7.. => g.run::<3, 2>(b0, out),
+                4 | 5 => g.run::<4, 2>(b0, out),
+                3 => g.run::<3, 3>(b0, out),
+                2 => g.run::<2, 4>(b0, out),
+                _ => g.run::<1, 8>(b0, out),
+            };
+        }
+    }
+
     /// Output blocks `b0 .. b0 + NB` of every pixel, `P` pixels per register tile; returns `NB`.
     fn run<const NB: usize, const P: usize>(&self, b0: usize, out: &mut [i8]) -> usize {
         // The network's channel counts get a tile whose pair count is a constant: every index
@@ -503,7 +589,7 @@ impl Pw<'_> {
         let mut q = [[zeroed_m256i(); NB]; P];
         for (qp, a) in q.iter_mut().zip(acc) {
             for (j, v) in qp.iter_mut().enumerate() {
-                *v = rq(a[j], &self.rq[b0 + j]);
+                *v = rq::<N>(a[j], &self.rq[b0 + j]);
             }
         }
         q
@@ -529,14 +615,14 @@ impl Pw<'_> {
                     out,
                     base + 32 * i,
                     32,
-                    self.out.pack4(c[0], c[1], c[2], c[3]),
+                    self.out.pack4::<N>(c[0], c[1], c[2], c[3]),
                 );
             }
             let at = base + 32 * full.len();
             match *rest {
-                [a, b, c] => self.put(out, at, 24, self.out.pack4(a, b, c, c)),
-                [a, b] => self.put(out, at, 16, self.out.pack4(a, b, a, b)),
-                [a] => self.put(out, at, 8, self.out.pack4(a, a, a, a)),
+                [a, b, c] => self.put(out, at, 24, self.out.pack4::<N>(a, b, c, c)),
+                [a, b] => self.put(out, at, 16, self.out.pack4::<N>(a, b, a, b)),
+                [a] => self.put(out, at, 8, self.out.pack4::<N>(a, a, a, a)),
                 _ => {}
             }
             return;
@@ -547,10 +633,10 @@ impl Pw<'_> {
             while j < NB {
                 let m = (NB - j).min(4);
                 let v = match m {
-                    4 => self.out.pack4(q[j], q[j + 1], q[j + 2], q[j + 3]),
-                    3 => self.out.pack4(q[j], q[j + 1], q[j + 2], q[j + 2]),
-                    2 => self.out.pack4(q[j], q[j + 1], q[j], q[j + 1]),
-                    _ => self.out.pack4(q[j], q[j], q[j], q[j]),
+                    4 => self.out.pack4::<N>(q[j], q[j + 1], q[j + 2], q[j + 3]),
+                    3 => self.out.pack4::<N>(q[j], q[j + 1], q[j + 2], q[j + 2]),
+                    2 => self.out.pack4::<N>(q[j], q[j + 1], q[j], q[j + 1]),
+                    _ => self.out.pack4::<N>(q[j], q[j], q[j], q[j]),
                 };
                 self.put(out, base + 8 * j, 8 * m, v);
                 j += m;
@@ -619,6 +705,7 @@ pub fn depthwise3x3(
         let ws = (0..9).fold(0i32, |t, k| t.wrapping_add(w8(w[k * c + ch])));
         layer.channels.get(ch).0.wrapping_sub(zp.wrapping_mul(ws))
     };
+    let nar = layer_narrows(layer, c, 9, true, quant::X_MAX_I8);
     // Per 16-lane chunk of the period: requantisation and weights of both halves.
     let sets = period / 16;
     let mut rqs = [[RqV::zero(); 2]; MAX_CHANNELS / 16];
@@ -627,7 +714,7 @@ pub fn depthwise3x3(
     for g in 0..sets {
         for h in 0..2 {
             let ch = |l: usize| (16 * g + 8 * h + l) % c;
-            rqs[g][h] = rq_lanes(layer, &fb, ch);
+            rqs[g][h] = rq_lanes(layer, &fb, ch, nar.as_ref());
             for ky in 0..3 {
                 let tw = |kx: usize, l: usize| w8(w[(3 * ky + kx) * c + ch(l)]);
                 wv[g][ky][0][h] = m256i::from(core::array::from_fn::<i32, 8, _>(|l| {
@@ -645,30 +732,30 @@ pub fn depthwise3x3(
             }
         }
     }
-    let k = DwLayer {
-        c,
-        st,
-        sets,
-        zp8: zp as i8,
-        wv: &wv,
-        rqs: &rqs,
-        out: Out::new(layer),
-    };
-    // Stack buffers sized to the row (each call zero-fills its own).
-    let need = (s.w + 2) * c + SLACK;
-    if need <= 2048 + SLACK {
-        k.run::<{ 2048 + SLACK }>(src, s, os, out);
-    } else if need <= 4096 + SLACK {
-        k.run::<{ 4096 + SLACK }>(src, s, os, out);
+    macro_rules! dw {
+        ($n:literal) => {
+            DwLayer::<$n> {
+                c,
+                st,
+                sets,
+                zp8: zp as i8,
+                wv: &wv,
+                rqs: &rqs,
+                out: Out::new(layer),
+            }
+            .run_sized(src, s, os, out)
+        };
+    }
+    if nar.is_some() {
+        dw!(true);
     } else {
-        k.run::<{ MAX_ROW_BYTES + SLACK }>(src, s, os, out);
+        dw!(false);
     }
     Some(Ok(os))
 }
 
-/// A depthwise layer's prepared weights and requantisation, run over rows staged in
-/// `N`-byte buffers.
-struct DwLayer<'a> {
+/// A depthwise layer's prepared weights and requantisation; `R`: requantised narrow ([`rq`]).
+struct DwLayer<'a, const R: bool> {
     c: usize,
     st: usize,
     sets: usize,
@@ -678,7 +765,20 @@ struct DwLayer<'a> {
     out: Out,
 }
 
-impl DwLayer<'_> {
+impl<const R: bool> DwLayer<'_, R> {
+    /// Runs over rows staged in stack buffers sized to the row (each call zero-fills its own).
+    fn run_sized(&self, src: &[i8], s: Shape, os: Shape, out: &mut [i8]) {
+        let need = (s.w + 2) * self.c + SLACK;
+        if need <= 2048 + SLACK {
+            self.run::<{ 2048 + SLACK }>(src, s, os, out);
+        } else if need <= 4096 + SLACK {
+            self.run::<{ 4096 + SLACK }>(src, s, os, out);
+        } else {
+            self.run::<{ MAX_ROW_BYTES + SLACK }>(src, s, os, out);
+        }
+    }
+
+    /// Runs over rows staged in `N`-byte buffers.
     fn run<const N: usize>(&self, src: &[i8], s: Shape, os: Shape, out: &mut [i8]) {
         if self.st == 1 {
             self.run_s1::<N>(src, s, os, out);
@@ -743,25 +843,30 @@ impl DwLayer<'_> {
             for (o, (((((a, b), c), d), e), f)) in orow32.iter_mut().zip(rows) {
                 let x = [a, b, c, d, e, f];
                 let g1 = next(g);
-                let (q0, q1) = dw_pair(&x, 0, &wv[g & 3], &rqs[g & 3]);
-                let (q2, q3) = dw_pair(&x, 2, &wv[g1 & 3], &rqs[g1 & 3]);
+                let (q0, q1) = dw_pair::<R, 4>(&x, 0, &wv[g & 3], &rqs[g & 3]);
+                let (q2, q3) = dw_pair::<R, 4>(&x, 2, &wv[g1 & 3], &rqs[g1 & 3]);
                 g = next(g1);
-                store_unaligned_m256i(o, out_q.pack4(q0, q1, q2, q3));
+                store_unaligned_m256i(o, out_q.pack4::<R>(q0, q1, q2, q3));
                 done += 1;
             }
             // The rest, one chunk or two, the last cut to the row.
             let mut i = 2 * done;
             while i < n {
                 let g1 = next(g);
-                let (q0, q1) = dw_chunk(&pr, i, &wv[g & 3], &rqs[g & 3]);
+                let (q0, q1) = dw_chunk::<R>(&pr, i, &wv[g & 3], &rqs[g & 3]);
                 let (q2, q3) = if i + 1 < n {
-                    dw_chunk(&pr, i + 1, &wv[g1 & 3], &rqs[g1 & 3])
+                    dw_chunk::<R>(&pr, i + 1, &wv[g1 & 3], &rqs[g1 & 3])
                 } else {
                     (q0, q1)
                 };
                 g = next(g1);
                 let f0 = 16 * i;
-                store(orow, f0, (flat - f0).min(32), out_q.pack4(q0, q1, q2, q3));
+                store(
+                    orow,
+                    f0,
+                    (flat - f0).min(32),
+                    out_q.pack4::<R>(q0, q1, q2, q3),
+                );
                 i += 2;
             }
         }
@@ -827,7 +932,7 @@ impl DwLayer<'_> {
                     a16.iter_mut().zip(b16.iter_mut()).zip(rows)
                 {
                     let x = [x0, x1, x2, x3, x4, x5, x6, x7];
-                    let t: [i8; 32] = dw_rows2(&x, &wv[g & 3], &rqs[g & 3], out_q).into();
+                    let t: [i8; 32] = dw_rows2::<R>(&x, &wv[g & 3], &rqs[g & 3], out_q).into();
                     oa.copy_from_slice(&t[..16]);
                     ob.copy_from_slice(&t[16..]);
                     g = next(g);
@@ -839,7 +944,7 @@ impl DwLayer<'_> {
                 // `i < n`, every row's piece count: the zero piece is never taken.
                 let x: [&[[i32; 8]; 2]; 8] =
                     core::array::from_fn(|t| pr[t].get(i).unwrap_or(&[[0; 8]; 2]));
-                let t: [i8; 32] = dw_rows2(&x, &wv[g & 3], &rqs[g & 3], out_q).into();
+                let t: [i8; 32] = dw_rows2::<R>(&x, &wv[g & 3], &rqs[g & 3], out_q).into();
                 let f0 = 16 * i;
                 let m = (flat - f0).min(16);
                 if let Some(d) = ra.get_mut(f0..f0 + m) {
@@ -859,7 +964,12 @@ impl DwLayer<'_> {
 /// pieces at lane 0 and lane c of input row r (row a's kernel row r, row b's r − 1). Returns
 /// the chunk packed: row a's 16 bytes, then row b's.
 #[inline(always)]
-fn dw_rows2(x: &[&[[i32; 8]; 2]; 8], wg: &[[[m256i; 2]; 2]; 3], rg: &[RqV; 2], out: &Out) -> m256i {
+fn dw_rows2<const R: bool>(
+    x: &[&[[i32; 8]; 2]; 8],
+    wg: &[[[m256i; 2]; 2]; 3],
+    rg: &[RqV; 2],
+    out: &Out,
+) -> m256i {
     let mut q = [zeroed_m256i(); 4];
     for h in 0..2 {
         let (mut a, mut b) = (rg[h].fb, rg[h].fb);
@@ -874,16 +984,16 @@ fn dw_rows2(x: &[&[[i32; 8]; 2]; 8], wg: &[[[m256i; 2]; 2]; 3], rg: &[RqV; 2], o
                 }
             }
         }
-        q[h] = rq(a, &rg[h]);
-        q[2 + h] = rq(b, &rg[h]);
+        q[h] = rq::<R>(a, &rg[h]);
+        q[2 + h] = rq::<R>(b, &rg[h]);
     }
-    out.pack4(q[0], q[1], q[2], q[3])
+    out.pack4::<R>(q[0], q[1], q[2], q[3])
 }
 
 /// One 16-lane chunk `i` of a depthwise output row: per kernel row, the pair (kx 0, 1) and the
 /// tap kx 2 with a zero weight beside it, each one `vpmaddwd` per eight lanes.
 #[inline(always)]
-fn dw_chunk(
+fn dw_chunk<const R: bool>(
     pr: &[&[[i32; 8]]; 6],
     i: usize,
     wg: &[[[m256i; 2]; 2]; 3],
@@ -897,13 +1007,13 @@ fn dw_chunk(
         }
     };
     let x: [[[i32; 8]; 2]; 6] = core::array::from_fn(piece);
-    dw_pair(&x.each_ref(), 0, wg, rg)
+    dw_pair::<R, 2>(&x.each_ref(), 0, wg, rg)
 }
 
 /// [`dw_chunk`] on the chunk whose two eight-lane halves are `x[t][at]` and `x[t][at + 1]`
 /// of each of the six pair rows `t`.
 #[inline(always)]
-fn dw_pair<const K: usize>(
+fn dw_pair<const R: bool, const K: usize>(
     x: &[&[[i32; 8]; K]; 6],
     at: usize,
     wg: &[[[m256i; 2]; 2]; 3],
@@ -918,7 +1028,7 @@ fn dw_pair<const K: usize>(
             *acc = add_i32_m256i(*acc, mul_i16_horizontal_add_m256i(x1, wg[ky][1][h]));
         }
     }
-    (rq(a[0], &rg[0]), rq(a[1], &rg[1]))
+    (rq::<R>(a[0], &rg[0]), rq::<R>(a[1], &rg[1]))
 }
 
 /// The `R` input rows from `oy·st − 1` on (the three of output row `oy`, stride `st`; at stride
@@ -1075,9 +1185,9 @@ pub fn conv3x3_image(
         return None;
     }
     let st = layer.stride;
-    let ow = os.w;
     let zero_fb = |c: usize| layer.channels.get(c).0;
-    let rqs: [RqV; 4] = core::array::from_fn(|c| rq_lanes(layer, &zero_fb, |_| c));
+    let nar = layer_narrows(layer, 4, 9, false, quant::X_MAX_IMAGE);
+    let rqs: [RqV; 4] = core::array::from_fn(|c| rq_lanes(layer, &zero_fb, |_| c, nar.as_ref()));
     // wv[c][k], every lane: (w[c][2k], w[c][2k + 1]) (tap 9 is zero).
     let wv: [[m256i; 5]; 4] = core::array::from_fn(|c| {
         core::array::from_fn(|k| {
@@ -1091,69 +1201,101 @@ pub fn conv3x3_image(
             set_splat_i32_m256i(pair(wt(2 * k), wt(2 * k + 1)))
         })
     });
-    let out_q = Out::new(layer);
-    // Pixel-major transpose of the 4 × 4 channel-major bytes in each 128-bit half.
-    let tr = m256i::from([
-        0i8, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15, 0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10,
-        14, 3, 7, 11, 15,
-    ]);
-    // Staged image rows in a ring indexed by (iy + 1) mod 3, zero (the image's zero point) in
-    // the pad: stride 1, `a` = [0, row, 0]; stride 2, `a` = [0, odd pixels], `b` = even pixels.
-    let mut ra = [[0u8; MAX_STEM_ROW * 2 + SLACK]; 3];
-    let mut rb = [[0u8; MAX_STEM_ROW + SLACK]; 3];
-    let mut tag = [isize::MIN; 3];
-    let zero = [0u8; 16 + SLACK];
-    for oy in 0..os.h {
-        ring_update(oy, st, s.h, &mut tag, |r, iy| {
-            let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + s.w]);
-            stage_image(&mut ra[r], &mut rb[r], line, st);
-        });
-        // Tap t = 3·ky + kx of output pixel j is byte j of `taps[t]`; a tenth, zero tap.
-        let taps: [&[u8]; 10] = core::array::from_fn(|t| {
-            if t == 9 {
-                return &zero[..];
-            }
-            let (ky, kx) = (t / 3, t % 3);
-            let r = (oy * st + ky) % 3;
-            match (st, kx) {
-                (1, _) => &ra[r][kx..],
-                (_, 0) => &ra[r][..],
-                (_, 1) => &rb[r][..],
-                _ => &ra[r][1..],
-            }
-        });
-        let orow = &mut out[oy * ow * 4..(oy + 1) * ow * 4];
-        // Whole blocks of 8 pixels: the nine tap rows and the output row as fixed-size pieces
-        // cut to one length, so the loop indexes them unchecked (eight pixels a pass keeps the
-        // tap pairs in registers).
-        let (o32, _) = orow.as_chunks_mut::<32>();
-        let whole = o32.len();
-        let tc: [&[[u8; 8]]; 9] =
-            core::array::from_fn(|t| taps[t].as_chunks::<8>().0.get(..whole).unwrap_or(&[]));
-        let fast = if tc.iter().all(|t| t.len() == whole) {
-            whole
-        } else {
-            0
-        };
-        for (j, o) in o32[..fast].iter_mut().enumerate() {
-            let v: [m128i; 10] = core::array::from_fn(|t| {
-                tc.get(t).map_or(zeroed_m128i(), |r| {
-                    m128i::from([u64::from_le_bytes(r[j]), 0])
-                })
-            });
-            store_unaligned_m256i(o, stem_half(&tap_pairs(&v), &wv, &rqs, &out_q, tr));
-        }
-        // The rest of the row, 8 pixels at a time, the last block cut to the row.
-        let mut j0 = 8 * fast;
-        while j0 < ow {
-            let v: [m128i; 10] =
-                core::array::from_fn(|t| ld128u(taps[t], if t == 9 { 0 } else { j0 }));
-            let x = stem_half(&tap_pairs(&v), &wv, &rqs, &out_q, tr);
-            store(orow, j0 * 4, (ow - j0).min(8) * 4, x);
-            j0 += 8;
-        }
+    let k = Stem {
+        wv,
+        rqs,
+        out: Out::new(layer),
+    };
+    if nar.is_some() {
+        k.run::<true>(src, row_stride, s, os, st, out);
+    } else {
+        k.run::<false>(src, row_stride, s, os, st, out);
     }
     Some(Ok(os))
+}
+
+/// The stem's prepared weights and requantisation.
+struct Stem {
+    wv: [[m256i; 5]; 4],
+    rqs: [RqV; 4],
+    out: Out,
+}
+
+impl Stem {
+    /// The rows of the stem's output; `R`: requantised narrow ([`rq`]).
+    fn run<const R: bool>(
+        &self,
+        src: &[u8],
+        row_stride: usize,
+        s: Shape,
+        os: Shape,
+        st: usize,
+        out: &mut [i8],
+    ) {
+        let (wv, rqs, out_q) = (&self.wv, &self.rqs, &self.out);
+        let ow = os.w;
+        // Pixel-major transpose of the 4 × 4 channel-major bytes in each 128-bit half.
+        let tr = m256i::from([
+            0i8, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15, 0, 4, 8, 12, 1, 5, 9, 13, 2, 6,
+            10, 14, 3, 7, 11, 15,
+        ]);
+        // Staged image rows in a ring indexed by (iy + 1) mod 3, zero (the image's zero point) in
+        // the pad: stride 1, `a` = [0, row, 0]; stride 2, `a` = [0, odd pixels], `b` = even pixels.
+        let mut ra = [[0u8; MAX_STEM_ROW * 2 + SLACK]; 3];
+        let mut rb = [[0u8; MAX_STEM_ROW + SLACK]; 3];
+        let mut tag = [isize::MIN; 3];
+        let zero = [0u8; 16 + SLACK];
+        for oy in 0..os.h {
+            ring_update(oy, st, s.h, &mut tag, |r, iy| {
+                let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + s.w]);
+                stage_image(&mut ra[r], &mut rb[r], line, st);
+            });
+            // Tap t = 3·ky + kx of output pixel j is byte j of `taps[t]`; a tenth, zero tap.
+            let taps: [&[u8]; 10] = core::array::from_fn(|t| {
+                if t == 9 {
+                    return &zero[..];
+                }
+                let (ky, kx) = (t / 3, t % 3);
+                let r = (oy * st + ky) % 3;
+                match (st, kx) {
+                    (1, _) => &ra[r][kx..],
+                    (_, 0) => &ra[r][..],
+                    (_, 1) => &rb[r][..],
+                    _ => &ra[r][1..],
+                }
+            });
+            let orow = &mut out[oy * ow * 4..(oy + 1) * ow * 4];
+            // Whole blocks of 8 pixels: the nine tap rows and the output row as fixed-size pieces
+            // cut to one length, so the loop indexes them unchecked (eight pixels a pass keeps the
+            // tap pairs in registers).
+            let (o32, _) = orow.as_chunks_mut::<32>();
+            let whole = o32.len();
+            let tc: [&[[u8; 8]]; 9] =
+                core::array::from_fn(|t| taps[t].as_chunks::<8>().0.get(..whole).unwrap_or(&[]));
+            let fast = if tc.iter().all(|t| t.len() == whole) {
+                whole
+            } else {
+                0
+            };
+            for (j, o) in o32[..fast].iter_mut().enumerate() {
+                let v: [m128i; 10] = core::array::from_fn(|t| {
+                    tc.get(t).map_or(zeroed_m128i(), |r| {
+                        m128i::from([u64::from_le_bytes(r[j]), 0])
+                    })
+                });
+                store_unaligned_m256i(o, stem_half::<R>(&tap_pairs(&v), wv, rqs, out_q, tr));
+            }
+            // The rest of the row, 8 pixels at a time, the last block cut to the row.
+            let mut j0 = 8 * fast;
+            while j0 < ow {
+                let v: [m128i; 10] =
+                    core::array::from_fn(|t| ld128u(taps[t], if t == 9 { 0 } else { j0 }));
+                let x = stem_half::<R>(&tap_pairs(&v), wv, rqs, out_q, tr);
+                store(orow, j0 * 4, (ow - j0).min(8) * 4, x);
+                j0 += 8;
+            }
+        }
+    }
 }
 
 /// The five tap pairs of eight stem pixels from the low eight bytes of each tap vector.
@@ -1166,7 +1308,7 @@ fn tap_pairs(v: &[m128i; 10]) -> [m256i; 5] {
 
 /// Eight stem output pixels from their five tap pairs: 32 pixel-major bytes.
 #[inline(always)]
-fn stem_half(
+fn stem_half<const R: bool>(
     px: &[m256i; 5],
     wv: &[[m256i; 5]; 4],
     rqs: &[RqV; 4],
@@ -1179,11 +1321,21 @@ fn stem_half(
         for k in 0..5 {
             a = add_i32_m256i(a, mul_i16_horizontal_add_m256i(px[k], wv[c][k]));
         }
-        *q = rq(a, &rqs[c]);
+        *q = rq::<R>(a, &rqs[c]);
     }
     // Channel-major bytes (c0 p0‥3, c1 p0‥3, … | c0 p4‥7, …), then pixel-major.
-    let ab = add_saturating_i16_m256i(pack_i32_to_i16_m256i(q[0], q[1]), out_q.zp);
-    let cd = add_saturating_i16_m256i(pack_i32_to_i16_m256i(q[2], q[3]), out_q.zp);
+    let (ab, cd) = (
+        pack_i32_to_i16_m256i(q[0], q[1]),
+        pack_i32_to_i16_m256i(q[2], q[3]),
+    );
+    let (ab, cd) = if R {
+        (ab, cd)
+    } else {
+        (
+            add_saturating_i16_m256i(ab, out_q.zp),
+            add_saturating_i16_m256i(cd, out_q.zp),
+        )
+    };
     let x = pack_i16_to_i8_m256i(ab, cd);
     let x = min_i8_m256i(max_i8_m256i(x, out_q.lo), out_q.hi);
     shuffle_av_i8z_half_m256i(x, tr)
@@ -1305,7 +1457,7 @@ impl AddV {
 
     #[inline(always)]
     fn add32_of(&self, x0: m128i, x1: m128i, y0: m128i, y1: m128i) -> m256i {
-        self.out.pack4(
+        self.out.pack4::<false>(
             self.sum8(unpack_low_i8_m128i(x0, y0)),
             self.sum8(unpack_high_i8_m128i(x0, y0)),
             self.sum8(unpack_low_i8_m128i(x1, y1)),
@@ -1422,30 +1574,35 @@ pub fn conv3x3(
         let ws = wc.iter().fold(0i32, |t, &v| t.wrapping_add(w8(v)));
         layer.channels.get(co).0.wrapping_sub(zp.wrapping_mul(ws))
     };
-    let rqs: [RqV; MAX_CONV_OUT] =
-        core::array::from_fn(|co| rq_lanes(layer, &|_| fb(co.min(cout - 1)), |_| co.min(cout - 1)));
-    let head = Head {
-        cin,
-        cout,
-        zp8: zp as i8,
-        wv: &wv,
-        rqs: &rqs,
-        out: Out::new(layer),
-    };
-    // The segment's chunk count as a constant for the network's heads (8 and 16 channels in),
-    // so each patch is read through one checked window and fixed offsets.
-    match nc {
-        1 => head.run::<1>(src, row_stride, s, os, out),
-        2 => head.run::<2>(src, row_stride, s, os, out),
-        3 => head.run::<3>(src, row_stride, s, os, out),
-        4 => head.run::<4>(src, row_stride, s, os, out),
-        _ => head.run::<MAX_SEG_CHUNKS>(src, row_stride, s, os, out),
+    let nar = layer_narrows(layer, cout, 9 * cin, false, quant::X_MAX_I8);
+    let rqs: [RqV; MAX_CONV_OUT] = core::array::from_fn(|co| {
+        let c = co.min(cout - 1);
+        rq_lanes(layer, &|_| fb(c), |_| c, nar.as_ref())
+    });
+    macro_rules! head {
+        ($n:literal) => {
+            Head::<$n> {
+                cin,
+                cout,
+                zp8: zp as i8,
+                wv: &wv,
+                rqs: &rqs,
+                out: Out::new(layer),
+            }
+            .run_any(nc, src, row_stride, s, os, out)
+        };
+    }
+    if nar.is_some() {
+        head!(true);
+    } else {
+        head!(false);
     }
     Some(Ok(os))
 }
 
-/// A 3×3 head layer's prepared weights (`wv[co][ky][k]`), requantisation and input zero point.
-struct Head<'a> {
+/// A 3×3 head layer's prepared weights (`wv[co][ky][k]`), requantisation and input zero point;
+/// `R`: requantised narrow ([`rq`]).
+struct Head<'a, const R: bool> {
     cin: usize,
     cout: usize,
     zp8: i8,
@@ -1454,7 +1611,27 @@ struct Head<'a> {
     out: Out,
 }
 
-impl Head<'_> {
+impl<const R: bool> Head<'_, R> {
+    /// The segment's chunk count `nc` as a constant for the network's heads (8 and 16 channels
+    /// in), so each patch is read through one checked window and fixed offsets.
+    fn run_any(
+        &self,
+        nc: usize,
+        src: &[i8],
+        row_stride: usize,
+        s: Shape,
+        os: Shape,
+        out: &mut [i8],
+    ) {
+        match nc {
+            1 => self.run::<1>(src, row_stride, s, os, out),
+            2 => self.run::<2>(src, row_stride, s, os, out),
+            3 => self.run::<3>(src, row_stride, s, os, out),
+            4 => self.run::<4>(src, row_stride, s, os, out),
+            _ => self.run::<MAX_SEG_CHUNKS>(src, row_stride, s, os, out),
+        }
+    }
+
     /// The layer with `NC` 16-byte chunks per row segment; `NC = MAX_SEG_CHUNKS` takes any
     /// count (read at run time). The last chunk's bytes past the segment have zero weights and
     /// read staged bytes or the slack.
@@ -1502,8 +1679,8 @@ impl Head<'_> {
                             }
                         }
                     }
-                    let q = rq(add_i32_m256i(hsum8(&accs), rc.fb), rc);
-                    let v: [i8; 32] = self.out.pack4(q, q, q, q).into();
+                    let q = rq::<R>(add_i32_m256i(hsum8(&accs), rc.fb), rc);
+                    let v: [i8; 32] = self.out.pack4::<R>(q, q, q, q).into();
                     let n = (os.w - ox0).min(8);
                     if cout == 1 {
                         orow[ox0..ox0 + n].copy_from_slice(&v[..n]);

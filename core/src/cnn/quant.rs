@@ -67,6 +67,43 @@ impl Multiplier {
         Self::new(i32::try_from(q).ok()?, shift)
     }
 
+    /// The nearest multiplier to the real `m` with at most `bits` significant mantissa bits
+    /// (`1 ≤ bits ≤ 31`; `None` as for [`Self::from_f64`]). Host side.
+    pub fn from_f64_bits(m: f64, bits: u32) -> Option<Self> {
+        let q = Self::from_f64(m)?;
+        if !(1..=31).contains(&bits) {
+            return None;
+        }
+        let t = 31 - bits;
+        if t == 0 {
+            return Some(q);
+        }
+        // m = f · 2^(shift + 1 − 31 − 1)… rounded afresh from the real value, not from `q`.
+        let f = m / crate::math::pow(2.0f64, f64::from(i32::from(q.shift) - 31));
+        let mut r = crate::math::round(f / f64::from(1u32 << t)) as i64;
+        let mut shift = q.shift;
+        if r == 1 << bits {
+            r >>= 1;
+            shift = shift.checked_add(1)?;
+        }
+        Self::new(i32::try_from(r << t).ok()?, shift)
+    }
+
+    /// The multiplier the exporter stores for the real `m` and a channel whose accumulator is
+    /// bounded by `bound` ([`acc_bound`]): the nearest one with the most significant bits that
+    /// still has a [`narrow`] form (the 32-bit requantisation of the x86-64 kernels), if that
+    /// keeps at least [`MIN_NARROW_BITS`] bits; else the Q31 [`Self::from_f64`]. Host side.
+    pub fn for_bound(m: f64, bound: u64) -> Option<Self> {
+        for bits in (MIN_NARROW_BITS..=31).rev() {
+            if let Some(q) = Self::from_f64_bits(m, bits) {
+                if narrow(q, bound).is_some() {
+                    return Some(q);
+                }
+            }
+        }
+        Self::from_f64(m)
+    }
+
     /// The real value (host side: reports and tests).
     pub fn to_f64(self) -> f64 {
         f64::from(self.mantissa) * crate::math::pow(2.0f64, f64::from(i32::from(self.shift) - 31))
@@ -103,6 +140,67 @@ pub fn requantize(x: i32, m: Multiplier) -> i32 {
     } else {
         q.min(i32::MAX as u64) as i32
     }
+}
+
+/// Largest magnitude of a kernel's input value for an int8 tensor (its raw byte; the zero point
+/// is folded into the bias).
+pub const X_MAX_I8: u64 = 128;
+/// Largest input value of the stem's `u8` image.
+pub const X_MAX_IMAGE: u64 = 255;
+/// Fewest significant bits the exporter gives a narrow multiplier ([`Multiplier::for_bound`]);
+/// below this it keeps the Q31 mantissa. Ten bits put the multiplier within 2⁻¹⁰ of its real
+/// value: at most 0.13 of an output step off at the int8 range's ends.
+pub const MIN_NARROW_BITS: u32 = 10;
+
+/// A bound on the accumulator of one output channel, `|acc| ≤ |bias − zp·Σw| + x_max·Σ|w|`, for a
+/// kernel that sums `w·x` over raw inputs `|x| ≤ x_max` onto the bias with the input zero point
+/// `zp` folded in (`bias − zp·Σw`, as every kernel here does).
+pub fn acc_bound(bias: i32, zp: i32, weights: impl IntoIterator<Item = i8>, x_max: u64) -> u64 {
+    let (sum, abs) = weights.into_iter().fold((0i64, 0u64), |(s, a), w| {
+        (s + i64::from(w), a + u64::from(w.unsigned_abs()))
+    });
+    (i64::from(bias) - i64::from(zp) * sum)
+        .unsigned_abs()
+        .saturating_add(x_max.saturating_mul(abs))
+}
+
+/// A multiplier in a form that needs only a 32-bit product: `x · m · 2^(shift − 31) =
+/// x · mant · 2^−k` exactly (`mant` is the mantissa without its trailing zero bits).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Narrow {
+    /// The mantissa's significant bits (odd, or the mantissa's leading bit alone).
+    pub mant: i32,
+    /// The right shift, `1 ≤ k ≤ 23`.
+    pub k: u32,
+}
+
+impl Narrow {
+    /// [`requantize`]`(x, m) + z` for `|x| ≤` the bound `m` was narrowed for and `|z| ≤ 128`:
+    /// `(x·mant − [x < 0] + 2^(k−1) + z·2^k) >> k`, all in `i32`. For a negative product the
+    /// `− 1` turns the floor of the shift into rounding half away from zero:
+    /// `⌊(−a − 1 + 2^(k−1)) / 2^k⌋ = −⌊(a + 2^(k−1)) / 2^k⌋`. (The AVX2 kernels' eight-lane form.)
+    #[inline(always)]
+    pub fn requantize_plus(self, x: i32, z: i32) -> i32 {
+        let rnd = (1i32 << (self.k - 1)) + (z << self.k);
+        (x.wrapping_mul(self.mant) + (x >> 31) + rnd) >> self.k
+    }
+}
+
+/// The narrow form of `m` for accumulators `|x| ≤ bound` (see [`acc_bound`]), if one exists: the
+/// product `x · mant`, the rounding constant and an output zero point `|z| ≤ 128` folded in as
+/// `z · 2^k` must together stay below `2³¹` in magnitude.
+pub fn narrow(m: Multiplier, bound: u64) -> Option<Narrow> {
+    let tz = m.mantissa.trailing_zeros();
+    let mant = m.mantissa >> tz;
+    let k = (31 - i32::from(m.shift)) - tz as i32;
+    if !(1..=23).contains(&k) {
+        return None;
+    }
+    let k = k as u32;
+    let top = bound
+        .checked_mul(mant as u64)?
+        .checked_add((1u64 << (k - 1)) + (1u64 << (k + 7)) + 1)?;
+    (top <= i32::MAX as u64).then_some(Narrow { mant, k })
 }
 
 /// Largest right shift of [`shift_round`] (the residual add's `shift`).
@@ -208,6 +306,36 @@ mod tests {
         }
     }
 
+    /// The narrow form on every accumulator of a range, with few-bit mantissas and small shifts
+    /// (exact ties every `2^k / gcd` steps), at the extreme zero points.
+    #[test]
+    fn narrow_form_at_every_tie() {
+        for mant in [1i32, 3, 5, 7, 255] {
+            for k in 1..=12u32 {
+                let m = Multiplier::from_f64(f64::from(mant) / f64::from(1u32 << k)).unwrap();
+                let bound = 1u64 << 13;
+                let Some(n) = narrow(m, bound) else {
+                    panic!("{mant}/2^{k}: no narrow form");
+                };
+                assert_eq!((n.mant, n.k), (mant, k), "{mant}/2^{k}");
+                for z in [-128, 127, 0, 5] {
+                    for x in -(1i32 << 13)..=(1 << 13) {
+                        assert_eq!(
+                            n.requantize_plus(x, z),
+                            requantize(x, m) + z,
+                            "x={x} {mant}/2^{k}"
+                        );
+                    }
+                }
+            }
+        }
+        // Past the bound's room: no narrow form.
+        let m = Multiplier::from_f64(3.0 / 1024.0).unwrap();
+        assert!(narrow(m, 1 << 29).is_some());
+        assert!(narrow(m, 1 << 30).is_none());
+        assert!(narrow(Multiplier::from_f64(1e-9).unwrap(), 1).is_none());
+    }
+
     #[test]
     fn shift_round_is_requantize_by_a_power_of_two() {
         for s in 0..=MAX_ADD_SHIFT {
@@ -251,6 +379,29 @@ mod tests {
         fn fast_path_equals_formula(x in any::<i32>(), mantissa in MIN_MANTISSA..=i32::MAX, shift in MIN_SHIFT..=MAX_SHIFT) {
             let m = Multiplier::new(mantissa, shift).unwrap();
             prop_assert_eq!(requantize(x, m), requantize_direct(x, m));
+        }
+
+        /// The exporter's narrow multipliers: near the real value, and their 32-bit form is
+        /// the reference rounding plus the zero point for every accumulator within the bound.
+        #[test]
+        fn narrow_form_is_the_reference(m in prop_oneof![1e-7f64..1e-3, 1e-3f64..0.25], lb in 4u32..24, frac in 0.0f64..1.0,
+                                        z in -128i32..=127, xs in proptest::collection::vec(any::<i32>(), 8)) {
+            let bound = 1u64 << lb;
+            let q = Multiplier::for_bound(m, bound).unwrap();
+            prop_assert!((q.to_f64() - m).abs() <= m * 2f64.powi(-(MIN_NARROW_BITS as i32)), "{m} {q:?}");
+            match narrow(q, bound) {
+                Some(n) => {
+                    let b = bound as i64;
+                    let edge = [0, 1, -1, b, -b, b - 1, 1 - b, (b as f64 * frac) as i64];
+                    for x in edge.into_iter().chain(xs.iter().map(|&x| i64::from(x) % (b + 1))) {
+                        let x = x as i32;
+                        prop_assert_eq!(n.requantize_plus(x, z), requantize(x, q) + z, "x={} q={:?}", x, q);
+                    }
+                }
+                // Only a bound too large for ten bits, or a multiplier so small that its shift
+                // leaves no room for the zero point (`k > 23`), keeps the Q31 mantissa.
+                None => prop_assert!(bound >= (1 << 20) || m < 1.0 / 8192.0, "{m} {bound} {q:?}"),
+            }
         }
 
         #[test]

@@ -125,6 +125,35 @@ fn channel_table(rng: &mut Rng, n: usize, m_lo: f64, m_hi: f64, bias: i32) -> Ve
     v
 }
 
+/// Re-rounds each channel's multiplier of a conv spec as the exporter does
+/// ([`Multiplier::for_bound`]: narrow where the channel's accumulator bound allows), for inputs
+/// of magnitude `≤ x_max`; `per` weights a channel, laid out `[c][per]` or (`depthwise`)
+/// `[per][c]`.
+fn narrow_spec(spec: &mut ConvSpec, per: usize, depthwise: bool, x_max: u64) {
+    narrow_spec_bits(spec, per, depthwise, x_max, 31);
+}
+
+/// [`narrow_spec`] with at most `bits` significant mantissa bits: few bits make exact ties of
+/// the rounding (`x·mant ≡ 2^(k−1) mod 2^k`) common, where random Q31 multipliers almost never
+/// give one.
+fn narrow_spec_bits(spec: &mut ConvSpec, per: usize, depthwise: bool, x_max: u64, bits: u32) {
+    let n = usize::from(spec.cout);
+    for c in 0..n {
+        let at = |i: usize| if depthwise { i * n + c } else { c * per + i };
+        let ws = (0..per).map(|i| spec.weights[at(i)] as i8);
+        let r = &mut spec.channels[9 * c..9 * c + 9];
+        let bias = i32::from_le_bytes([r[0], r[1], r[2], r[3]]);
+        let m = Multiplier::new(i32::from_le_bytes([r[4], r[5], r[6], r[7]]), r[8] as i8).unwrap();
+        let bound = super::quant::acc_bound(bias, i32::from(spec.in_zp), ws, x_max);
+        let mut q = Multiplier::for_bound(m.to_f64(), bound).unwrap();
+        if bits < 31 {
+            q = Multiplier::from_f64_bits(q.to_f64(), bits).unwrap();
+        }
+        r[4..8].copy_from_slice(&q.mantissa.to_le_bytes());
+        r[8] = q.shift as u8;
+    }
+}
+
 fn rand_bytes(rng: &mut Rng, n: usize) -> Vec<u8> {
     (0..n).map(|_| (rng.next_u32() >> 24) as u8).collect()
 }
@@ -603,11 +632,17 @@ fn varies(v: &[i8]) -> bool {
 fn avx2_depthwise_wide_rows() {
     use super::avx2;
     let mut rng = Rng::new(5);
-    for (w, c, stride, taken) in [
-        (60usize, 64usize, 1u8, true),
-        (120, 64, 2, true),
-        (126, 64, 1, true),
-        (170, 48, 1, false),
+    for (w, c, stride, taken, narrow) in [
+        (60usize, 64usize, 1u8, true, false),
+        (120, 64, 2, true, false),
+        (126, 64, 1, true, false),
+        (170, 48, 1, false, false),
+        (60, 64, 1, true, true),
+        (120, 64, 2, true, true),
+        (126, 64, 1, true, true),
+        (30, 48, 1, true, true),
+        (31, 16, 2, true, true),
+        (33, 4, 2, true, true),
     ] {
         let h = 3;
         let shape = Shape::new(h, w, c);
@@ -616,7 +651,11 @@ fn avx2_depthwise_wide_rows() {
             .map(|b| b as i8)
             .collect();
         let zp = -7i8;
-        let spec = conv_spec(&mut rng, tag::DEPTHWISE3X3, 1, c, c, stride, zp);
+        let mut spec = conv_spec(&mut rng, tag::DEPTHWISE3X3, 1, c, c, stride, zp);
+        if narrow {
+            // Two significant bits: many exact ties.
+            narrow_spec_bits(&mut spec, 9, true, super::quant::X_MAX_I8, 2);
+        }
         let layer = Layer {
             weights: &spec.weights,
             channels: Channels::new(&spec.channels, c).unwrap(),
@@ -624,6 +663,8 @@ fn avx2_depthwise_wide_rows() {
             out: spec.out,
             stride: usize::from(stride),
         };
+        let nf = avx2::layer_narrows(&layer, c, 9, true, super::quant::X_MAX_I8);
+        assert_eq!(nf.is_some(), narrow, "{w}x{c}: narrow form");
         let n = shape.strided(usize::from(stride), c).len().unwrap();
         let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
         ops::depthwise3x3(&src, shape, &mut a, &layer).unwrap();
@@ -639,6 +680,76 @@ fn avx2_depthwise_wide_rows() {
         fast::depthwise3x3(&src, shape, &mut b, &layer).unwrap();
         assert_eq!(a, b);
     }
+}
+
+/// The AVX2 stem with the multipliers as drawn, as the exporter narrows them, and narrowed to
+/// two significant bits (many exact ties), both strides, rows with ragged tails.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[test]
+fn avx2_stem_every_requantisation() {
+    use super::avx2;
+    use super::quant::X_MAX_IMAGE;
+    let mut rng = Rng::new(17);
+    for bits in [0u32, 31, 2] {
+        for stride in [1u8, 2] {
+            for (h, w) in [(5usize, 37usize), (4, 70), (3, 9)] {
+                let img = rand_bytes(&mut rng, h * (w + 3));
+                let mut spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, 4, stride, 0);
+                let m = 1.0 / (3.0 * 200.0);
+                spec.channels = channel_table(&mut rng, 4, m * 0.5, m * 2.0, 2000);
+                if bits > 0 {
+                    narrow_spec_bits(&mut spec, 9, false, X_MAX_IMAGE, bits);
+                }
+                let layer = layer_of(&spec);
+                let nf = avx2::layer_narrows(&layer, 4, 9, false, X_MAX_IMAGE);
+                assert_eq!(nf.is_some(), bits > 0, "stem: narrow form");
+                let shape = Shape::new(h, w, 1);
+                let n = shape.strided(usize::from(stride), 4).len().unwrap();
+                let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
+                ops::conv3x3(&img, w + 3, shape, &mut a, 4, &layer).unwrap();
+                avx2::conv3x3_image(&img, w + 3, shape, &mut b, 4, &layer)
+                    .expect("a network-sized stem")
+                    .unwrap();
+                assert_eq!(a, b, "stem {h}x{w} s{stride}, {bits} bits");
+                assert!(varies(&a), "stem {h}x{w}: constant output");
+            }
+        }
+    }
+}
+
+/// Every convolution of the committed reference model has narrow multipliers (the exporter's
+/// rule), so on x86-64 the 32-bit requantisation is what runs it.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[test]
+fn reference_model_requantises_narrow() {
+    use super::avx2::layer_narrows;
+    use super::quant::{X_MAX_I8, X_MAX_IMAGE};
+    let m = Model::parse(crate::workload::REFERENCE_QVGA_MODEL).unwrap();
+    let mut convs = 0;
+    for op in m.ops() {
+        let (input, n, per, dw, layer) = match op {
+            Op::Conv3x3 { input, cout, layer } => {
+                let cin = m.tensor_shape(usize::from(*input)).unwrap().c;
+                (*input, usize::from(*cout), 9 * cin, false, layer)
+            }
+            Op::Depthwise3x3 { input, layer } => {
+                let c = m.tensor_shape(usize::from(*input)).unwrap().c;
+                (*input, c, 9, true, layer)
+            }
+            Op::Pointwise { input, cout, layer } => {
+                let cin = m.tensor_shape(usize::from(*input)).unwrap().c;
+                (*input, usize::from(*cout), cin, false, layer)
+            }
+            _ => continue,
+        };
+        let x_max = if input == 0 { X_MAX_IMAGE } else { X_MAX_I8 };
+        assert!(
+            layer_narrows(layer, n, per, dw, x_max).is_some(),
+            "op {convs}: not narrow"
+        );
+        convs += 1;
+    }
+    assert_eq!(convs, 16);
 }
 
 /// The Cortex-M7 requantisation folds the output zero point into its rounding term for
@@ -746,19 +857,40 @@ fn mcu_pointwise_every_constant_width() {
 /// The AVX2 pointwise kernel at every input width it has a constant-pair-count tile for (and
 /// beside them), every output block split and pixel tails, alone and fused with the residual
 /// add; the 3×3 head at every segment chunk
-/// count it has a constant instance for, and the catch-all. Exhaustive where the proptest samples.
+/// count it has a constant instance for, and the catch-all. Each with the multipliers as they
+/// are (Q31) and re-rounded as the exporter does (narrow). Exhaustive where the proptest samples.
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 #[test]
 fn avx2_pointwise_and_head_every_tile() {
+    // Q31 multipliers; the exporter's narrow ones; two-bit narrow ones (many exact ties).
+    for bits in [0, 31, 2] {
+        avx2_pointwise_and_head_tiles(bits);
+    }
+}
+
+/// [`avx2_pointwise_and_head_every_tile`] with the multipliers as drawn (`bits = 0`) or
+/// narrowed to at most `bits` significant bits.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+fn avx2_pointwise_and_head_tiles(bits: u32) {
+    let narrow = bits > 0;
     use super::avx2;
+    use super::quant::X_MAX_I8;
     let mut rng = Rng::new(11);
     let zp = 23i8;
     for cin in [4usize, 8, 16, 32, 48, 64, 3, 6, 17] {
         for cout in [8usize, 16, 24, 32, 40, 48, 64] {
             for n in [1usize, 2, 3, 4, 5, 7, 9, 13] {
                 let shape = Shape::new(1, n, cin);
-                let (src, spec) = pointwise_case(&mut rng, n, cin, cout, zp, None);
+                let (src, mut spec) = pointwise_case(&mut rng, n, cin, cout, zp, None);
+                if narrow {
+                    narrow_spec_bits(&mut spec, cin, false, X_MAX_I8, bits);
+                }
                 let layer = layer_of(&spec);
+                assert_eq!(
+                    avx2::layer_narrows(&layer, cout, cin, false, X_MAX_I8).is_some(),
+                    narrow,
+                    "pointwise {cin}->{cout}: narrow form"
+                );
                 let (mut a, mut b) = (vec![0i8; n * cout], vec![0i8; n * cout]);
                 ops::pointwise(&src, shape, &mut a, cout, &layer).unwrap();
                 avx2::pointwise(&src, shape, &mut b, cout, &layer)
@@ -793,6 +925,9 @@ fn avx2_pointwise_and_head_every_tile() {
                 let mut spec = conv_spec(&mut rng, tag::CONV3X3, 1, cin, cc, 1, zp);
                 let m = 1.0 / ((9.0 * cin as f64).sqrt() * 200.0);
                 spec.channels = channel_table(&mut rng, cc, m * 0.5, m * 2.0, 2000);
+                if narrow {
+                    narrow_spec_bits(&mut spec, 9 * cin, false, X_MAX_I8, bits);
+                }
                 let layer = Layer {
                     weights: &spec.weights,
                     channels: Channels::new(&spec.channels, cc).unwrap(),
@@ -800,6 +935,15 @@ fn avx2_pointwise_and_head_every_tile() {
                     out: spec.out,
                     stride: 1,
                 };
+                // Up to 16 inputs (the network's head has 8) the bound of these random weights
+                // leaves the multiplier ten bits or more; wider, it may not.
+                if cin <= 16 || !narrow {
+                    assert_eq!(
+                        avx2::layer_narrows(&layer, cc, 9 * cin, false, X_MAX_I8).is_some(),
+                        narrow,
+                        "head {cin}->{cc}: narrow form"
+                    );
+                }
                 let (mut a, mut b) = (vec![0i8; h * w * cc], vec![0i8; h * w * cc]);
                 ops::conv3x3(&src, w * cin, shape, &mut a, cc, &layer).unwrap();
                 avx2::conv3x3(&src, w * cin, shape, &mut b, cc, &layer)
@@ -959,13 +1103,20 @@ proptest! {
     /// divisors and multiples of 16; pointwise: any input, outputs in whole 8-lane blocks;
     /// stem: one channel to four), rows wider than one 16-lane chunk with ragged tails, both
     /// strides; with network-sized multipliers they must take the layer (`Some`), with large
-    /// ones (some `M ≥ 1/4`) they may decline it.
+    /// ones (some `M ≥ 1/4`) they may decline it. `nar`: the multipliers re-rounded as the
+    /// exporter does, so network-sized layers take the 32-bit (narrow) requantisation.
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     #[test]
     fn avx2_kernels_are_bit_identical(seed in any::<u64>(), h in 1usize..8, w in 1usize..45,
                                       ci in 0usize..8, cin_pw in 1usize..66, co in 1usize..9,
-                                      s2 in any::<bool>(), big in 0usize..3) {
+                                      s2 in any::<bool>(), big in 0usize..3, nar in any::<bool>()) {
         use super::avx2;
+        use super::quant::{X_MAX_I8, X_MAX_IMAGE};
+        // Narrowed network-sized layers must have the narrow form (so that path is the one
+        // checked); `avx2::layer_narrows` is the kernels' own test.
+        let narrowed = |layer: &Layer<'_>, n: usize, per: usize, dw: bool, x_max: u64| {
+            !(nar && big == 0) || avx2::layer_narrows(layer, n, per, dw, x_max).is_some()
+        };
         let mut rng = Rng::new(seed);
         let stride = if s2 { 2 } else { 1 };
         let zp = (rng.below(256) as i32 - 128) as i8;
@@ -980,6 +1131,10 @@ proptest! {
             let fan = if kind == tag::POINTWISE { cin as f64 } else { 9.0 };
             let m = scale / (fan.sqrt() * 200.0);
             spec.channels = channel_table(&mut rng, usize::from(spec.cout), m * 0.5, m * 2.0, 2000);
+            let (per, dw) = if kind == tag::POINTWISE { (cin, false) } else { (9, true) };
+            if nar {
+                narrow_spec(&mut spec, per, dw, X_MAX_I8);
+            }
             let layer = Layer {
                 weights: &spec.weights,
                 channels: Channels::new(&spec.channels, usize::from(spec.cout)).unwrap(),
@@ -988,6 +1143,7 @@ proptest! {
                 stride: usize::from(st),
             };
             let oc = usize::from(spec.cout);
+            prop_assert!(narrowed(&layer, oc, per, dw, X_MAX_I8), "no narrow form");
             let n = shape.strided(usize::from(st), oc).len().unwrap();
             let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
             let taken = if kind == tag::DEPTHWISE3X3 {
@@ -1006,6 +1162,9 @@ proptest! {
         let mut spec = conv_spec(&mut rng, tag::CONV3X3, 0, 1, 4, stride, 0);
         let m = scale / (3.0 * 200.0);
         spec.channels = channel_table(&mut rng, 4, m * 0.5, m * 2.0, 2000);
+        if nar {
+            narrow_spec(&mut spec, 9, false, X_MAX_IMAGE);
+        }
         let layer = Layer {
             weights: &spec.weights,
             channels: Channels::new(&spec.channels, 4).unwrap(),
@@ -1013,6 +1172,7 @@ proptest! {
             out: spec.out,
             stride: usize::from(stride),
         };
+        prop_assert!(narrowed(&layer, 4, 9, false, X_MAX_IMAGE), "stem: no narrow form");
         let s1 = Shape::new(h, w, 1);
         let n = s1.strided(usize::from(stride), 4).len().unwrap();
         let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
@@ -1029,6 +1189,9 @@ proptest! {
         let mut spec = conv_spec(&mut rng, tag::CONV3X3, 1, cin, cc, 1, zp);
         let m = scale / ((9.0 * cin as f64).sqrt() * 200.0);
         spec.channels = channel_table(&mut rng, cc, m * 0.5, m * 2.0, 2000);
+        if nar {
+            narrow_spec(&mut spec, 9 * cin, false, X_MAX_I8);
+        }
         let layer = Layer {
             weights: &spec.weights,
             channels: Channels::new(&spec.channels, cc).unwrap(),
@@ -1036,6 +1199,8 @@ proptest! {
             out: spec.out,
             stride: 1,
         };
+        // Wider heads' random weights may bound their accumulators beyond a ten-bit multiplier.
+        prop_assert!(cin > 16 || narrowed(&layer, cc, 9 * cin, false, X_MAX_I8), "head: no narrow form");
         let n = h * w * cc;
         let (mut a, mut b) = (vec![0i8; n], vec![0i8; n]);
         ops::conv3x3(&src, w * cin, shape, &mut a, cc, &layer).unwrap();

@@ -5,7 +5,10 @@
 //! - activation range `[min(0, lo), max(0, hi)]` over all calibration images (min/max
 //!   calibration), rounded outward to multiples of 2⁻¹⁰, scale `(hi − lo)/255`, zero point `round(−128 − lo/scale)`;
 //! - weights: per output channel `s_w = max|w| / 127`, `q = round(w / s_w)`;
-//! - bias: `round(b / (s_in · s_w))` as `i32`; multiplier `s_in · s_w / s_out` (Q31 + shift);
+//! - bias: `round(b / (s_in · s_w))` as `i32`; multiplier `s_in · s_w / s_out` (Q31 + shift),
+//!   rounded to the most significant bits (at least ten) that keep `|acc| · mantissa` within
+//!   `i32` for the channel's accumulator bound, so the x86-64 kernels requantise it with 32-bit
+//!   products (`ivslam_core::cnn::quant::Multiplier::for_bound`);
 //! - ReLU clamps at the zero point, ReLU6 also at `zp + round(6 / s_out)`;
 //! - residual add: `i16` factors `round(2^shift · s_in / s_out)` ([`add_factors`]);
 //! - the head's table: `table[q + 128] = round(255 · σ(s · (q − z)))` for the logit's (s, z).
@@ -72,8 +75,11 @@ pub fn qparams(lo: f32, hi: f32) -> QParams {
     QParams { scale, zero_point }
 }
 
-fn mult(m: f64, what: &str) -> Result<Multiplier> {
-    Multiplier::from_f64(m)
+/// The stored multiplier for the real `m` of a channel whose accumulator is bounded by `bound`:
+/// narrow (a few significant bits, so the x86-64 kernels requantise with 32-bit products) where
+/// the bound leaves it ten bits or more, else Q31 ([`Multiplier::for_bound`]).
+fn mult(m: f64, bound: u64, what: &str) -> Result<Multiplier> {
+    Multiplier::for_bound(m, bound)
         .with_context(|| format!("{what}: multiplier {m:e} out of the representable range"))
 }
 
@@ -187,8 +193,19 @@ pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Vec<u8>> {
                         .round()
                         .clamp(f64::from(i32::MIN), f64::from(i32::MAX))
                         as i32;
+                    // The channel's quantised weights, and the largest input magnitude its kernel
+                    // sums them over (the image's `u8` pixels, or int8 bytes).
+                    let qws: Vec<i8> = w.iter().map(|&v| qw(v) as i8).collect();
+                    let x_max = if c.input == 0 {
+                        ivslam_core::cnn::quant::X_MAX_IMAGE
+                    } else {
+                        ivslam_core::cnn::quant::X_MAX_I8
+                    };
+                    let bound =
+                        ivslam_core::cnn::quant::acc_bound(bias, in_q.zero_point, qws, x_max);
                     let m = mult(
                         s_acc / out_q.scale,
+                        bound,
                         &format!("tensor '{name}' channel {co}"),
                     )?;
                     channel_record(&mut channels, bias, m);
