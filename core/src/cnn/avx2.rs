@@ -91,58 +91,97 @@ fn all_hi(layer: &Layer<'_>, n: usize) -> bool {
         && (0..n).all(|c| s_of(layer.channels.get(c).1) >= 32)
 }
 
-/// Every channel's narrow multiplier, if the layer has one for each (`bound(c)`: channel `c`'s
-/// accumulator bound, [`quant::acc_bound`]): its outputs are then requantised with 32-bit
-/// products (the exporter chooses such multipliers, [`Multiplier::for_bound`]).
+/// Every channel's narrow multiplier ([`Narrow`]); the exporter chooses such multipliers
+/// ([`Multiplier::for_bound`]), and a layer with one for each channel is requantised with
+/// 32-bit products.
 type Narrows = [Narrow; MAX_CHANNELS];
 
-fn narrows(layer: &Layer<'_>, n: usize, bound: impl Fn(usize) -> u64) -> Option<Narrows> {
-    let mut r = [Narrow { mant: 0, k: 1 }; MAX_CHANNELS];
-    for (c, v) in r.iter_mut().enumerate().take(n) {
-        *v = quant::narrow(layer.channels.get(c).1, bound(c))?;
-    }
-    Some(r)
+/// A layer's per-channel requantisation, from one pass over each channel's weights: the bias
+/// with the input zero point folded in (`bias − z·Σw`, wrapping `i32`, exact), and the narrow
+/// multipliers if every channel has one for its accumulator bound ([`quant::acc_bound`]).
+struct Prep {
+    fb: [i32; MAX_CHANNELS],
+    nar: Option<Narrows>,
 }
 
-/// [`narrows`] of a layer's `n` output channels with `per` weights each, laid out `[c][per]`
-/// (pointwise, 3×3 convolution) or, `depthwise`, `[per][c]`; inputs of magnitude `≤ x_max`.
+impl Prep {
+    /// The `n ≤ MAX_CHANNELS` output channels of a layer with `per` weights each, laid out
+    /// `[c][per]` (pointwise, 3×3 convolution) or, `depthwise`, `[per][c]`; inputs of magnitude
+    /// `≤ x_max`.
+    fn new(layer: &Layer<'_>, n: usize, per: usize, depthwise: bool, x_max: u64) -> Self {
+        let w = layer.weights;
+        let zp = layer.in_zp;
+        let n = n.min(MAX_CHANNELS);
+        let (mut sum, mut abs) = ([0i32; MAX_CHANNELS], [0u32; MAX_CHANNELS]);
+        if depthwise {
+            for tap in w.chunks_exact(n).take(per) {
+                for ((s, a), &v) in sum.iter_mut().zip(abs.iter_mut()).zip(tap) {
+                    *s += i32::from(v as i8);
+                    *a += u32::from((v as i8).unsigned_abs());
+                }
+            }
+        } else {
+            for ((s, a), row) in sum
+                .iter_mut()
+                .zip(abs.iter_mut())
+                .zip(w.chunks_exact(per))
+                .take(n)
+            {
+                for &v in row {
+                    *s += i32::from(v as i8);
+                    *a += u32::from((v as i8).unsigned_abs());
+                }
+            }
+        }
+        let mut fb = [0i32; MAX_CHANNELS];
+        let mut nar = [Narrow { mant: 0, k: 1 }; MAX_CHANNELS];
+        let mut all = true;
+        for c in 0..n {
+            let (bias, m) = layer.channels.get(c);
+            fb[c] = bias.wrapping_sub(zp.wrapping_mul(sum[c]));
+            let b = quant::acc_bound_of_sums(bias, zp, i64::from(sum[c]), u64::from(abs[c]), x_max);
+            match quant::narrow(m, b) {
+                Some(v) => nar[c] = v,
+                None => all = false,
+            }
+        }
+        Self {
+            fb,
+            nar: all.then_some(nar),
+        }
+    }
+}
+
+/// Whether a layer's channels all have narrow multipliers, by the kernels' own test (arguments
+/// as [`Prep::new`]).
+#[cfg(test)]
 pub(crate) fn layer_narrows(
     layer: &Layer<'_>,
     n: usize,
     per: usize,
     depthwise: bool,
     x_max: u64,
-) -> Option<Narrows> {
-    let w = layer.weights;
-    narrows(layer, n, |c| {
-        let at = |i: usize| if depthwise { i * n + c } else { c * per + i };
-        let ws = (0..per).map(|i| w.get(at(i)).map_or(0, |&v| v as i8));
-        quant::acc_bound(layer.channels.get(c).0, layer.in_zp, ws, x_max)
-    })
+) -> Option<()> {
+    Prep::new(layer, n, per, depthwise, x_max).nar.map(|_| ())
 }
 
-/// The parameters of eight lanes, lane `l` carrying channel `ch(l)` with folded bias `fb(c)`;
-/// with `nar`, of the narrow requantisation (and the layer's output zero point folded in).
-fn rq_lanes(
-    layer: &Layer<'_>,
-    fb: &impl Fn(usize) -> i32,
-    ch: impl Fn(usize) -> usize,
-    nar: Option<&Narrows>,
-) -> RqV {
+/// The parameters of eight lanes, lane `l` carrying channel `ch(l)`; with narrow multipliers,
+/// of the narrow requantisation (and the layer's output zero point folded in).
+fn rq_lanes(layer: &Layer<'_>, prep: &Prep, ch: impl Fn(usize) -> usize) -> RqV {
     let (mut b, mut m, mut ms, mut s) = ([0i32; 8], [0i32; 8], [0i32; 8], [0i32; 8]);
     let z = i32::from(layer.out.zero_point);
     let mut rnd = [0i32; 8];
     for l in 0..8 {
-        let c = ch(l);
-        let (_, mc) = layer.channels.get(c);
-        let (_, mn) = layer.channels.get(ch(l ^ 1));
-        b[l] = fb(c);
-        if let Some(nv) = nar {
+        let c = ch(l) % MAX_CHANNELS;
+        b[l] = prep.fb[c];
+        if let Some(nv) = &prep.nar {
             let n = nv[c];
             m[l] = n.mant;
             s[l] = n.k as i32;
             rnd[l] = (1i32 << (n.k - 1)) + (z << n.k);
         } else {
+            let (_, mc) = layer.channels.get(c);
+            let (_, mn) = layer.channels.get(ch(l ^ 1));
             m[l] = mc.mantissa;
             ms[l] = mn.mantissa;
             s[l] = s_of(mc) - 32 + 1;
@@ -167,11 +206,7 @@ fn rq<const N: bool>(acc: m256i, r: &RqV) -> m256i {
         // |acc·mant| < 2³¹ (the narrow bound): the low word of the product is exact.
         let p = mul_i32_keep_low_m256i(acc, r.mant);
         let p = add_i32_m256i(p, shr_imm_i32_m256i::<31>(acc));
-        // `k ≤ 23`; the mask tells LLVM so.
-        return shr_each_i32_m256i(
-            add_i32_m256i(p, r.rnd),
-            bitand_m256i(r.sh1, set_splat_i32_m256i(31)),
-        );
+        return shr_each_i32_m256i(add_i32_m256i(p, r.rnd), r.sh1);
     }
     let ax = abs_i32_m256i(acc);
     let pe = mul_u64_low_bits_m256i(ax, r.mant);
@@ -324,33 +359,21 @@ fn pointwise_impl(
         return None;
     }
     let w = layer.weights;
-    let zp = layer.in_zp;
-    let fb = |co: usize| {
-        let ws = w[co * cin..(co + 1) * cin]
-            .iter()
-            .fold(0i32, |t, &v| t.wrapping_add(w8(v)));
-        layer.channels.get(co).0.wrapping_sub(zp.wrapping_mul(ws))
-    };
-    let nar = layer_narrows(layer, cout, cin, false, quant::X_MAX_I8);
+    let prep = Prep::new(layer, cout, cin, false, quant::X_MAX_I8);
+    let nar = prep.nar.is_some();
     let mut rqs = [RqV::zero(); MAX_VECS];
     for (j, r) in rqs[..nb].iter_mut().enumerate() {
-        *r = rq_lanes(layer, &fb, |l| 8 * j + l, nar.as_ref());
+        *r = rq_lanes(layer, &prep, |l| 8 * j + l);
     }
-    // wv[k·nb + j], lane l: (w[8j + l][2k], w[8j + l][2k + 1]).
-    let mut wv = [zeroed_m256i(); MAX_PW_VECS];
-    for k in 0..kp {
-        for j in 0..nb {
-            let mut lanes = [0i32; 8];
-            for (l, v) in lanes.iter_mut().enumerate() {
-                let row = &w[(8 * j + l) * cin..(8 * j + l + 1) * cin];
-                let b = if 2 * k + 1 < cin {
-                    w8(row[2 * k + 1])
-                } else {
-                    0
-                };
-                *v = pair(w8(row[2 * k]), b);
+    // wv[k·nb + j], lane l: (w[8j + l][2k], w[8j + l][2k + 1]), built channel by channel.
+    let mut lanes = [[0i32; 8]; MAX_PW_VECS];
+    for (co, row) in w.chunks_exact(cin).take(cout).enumerate() {
+        let (j, l) = (co / 8, co % 8);
+        for (k, pr) in row.chunks(2).enumerate() {
+            let b = pr.get(1).map_or(0, |&v| w8(v));
+            if let Some(d) = lanes.get_mut(k * nb + j) {
+                d[l] = pair(w8(pr[0]), b);
             }
-            wv[k * nb + j] = m256i::from(lanes);
         }
     }
     let n = s.h * s.w;
@@ -364,14 +387,14 @@ fn pointwise_impl(
                 kp,
                 nb,
                 cout,
-                wv: &wv[..kp * nb],
+                wv: &lanes[..kp * nb],
                 rq: &rqs,
                 out: Out::new(layer),
             }
             .run_all(out)
         };
     }
-    if nar.is_some() {
+    if nar {
         pw!(true);
     } else {
         pw!(false);
@@ -389,7 +412,8 @@ struct Pw<'a, const N: bool> {
     kp: usize,
     nb: usize,
     cout: usize,
-    wv: &'a [m256i],
+    /// The weight vectors, `[i32; 8]` pairs (loaded as they are used).
+    wv: &'a [[i32; 8]],
     rq: &'a [RqV; MAX_VECS],
     out: Out,
 }
@@ -440,7 +464,9 @@ impl<const N: bool> Pw<'_, N> {
         let mut wb = [[zeroed_m256i(); NB]; KP];
         for (k, wk) in wb.iter_mut().enumerate() {
             let row = &self.wv[k * self.nb + b0..k * self.nb + b0 + NB];
-            wk.copy_from_slice(row);
+            for (d, v) in wk.iter_mut().zip(row) {
+                *d = m256i::from(*v);
+            }
         }
         let cin = 2 * KP;
         let mut tiles = self.src.chunks_exact(P * cin);
@@ -559,7 +585,8 @@ impl<const N: bool> Pw<'_, N> {
             let wk = &self.wv[k * self.nb + b0..k * self.nb + b0 + NB];
             for (p, a) in acc.iter_mut().enumerate() {
                 let xv = set_splat_i32_m256i(xs[p * kp + k]);
-                for (v, &wj) in a.iter_mut().zip(wk) {
+                for (v, wj) in a.iter_mut().zip(wk) {
+                    let wj = m256i::from(*wj);
                     *v = add_i32_m256i(*v, mul_i16_horizontal_add_m256i(xv, wj));
                 }
             }
@@ -701,11 +728,7 @@ pub fn depthwise3x3(
     }
     let w = &layer.weights[..9 * c];
     let zp = layer.in_zp;
-    let fb = |ch: usize| {
-        let ws = (0..9).fold(0i32, |t, k| t.wrapping_add(w8(w[k * c + ch])));
-        layer.channels.get(ch).0.wrapping_sub(zp.wrapping_mul(ws))
-    };
-    let nar = layer_narrows(layer, c, 9, true, quant::X_MAX_I8);
+    let prep = Prep::new(layer, c, 9, true, quant::X_MAX_I8);
     // Per 16-lane chunk of the period: requantisation and weights of both halves.
     let sets = period / 16;
     let mut rqs = [[RqV::zero(); 2]; MAX_CHANNELS / 16];
@@ -714,24 +737,26 @@ pub fn depthwise3x3(
     for g in 0..sets {
         for h in 0..2 {
             let ch = |l: usize| (16 * g + 8 * h + l) % c;
-            rqs[g][h] = rq_lanes(layer, &fb, ch, nar.as_ref());
+            rqs[g][h] = rq_lanes(layer, &prep, ch);
             for ky in 0..3 {
-                let tw = |kx: usize, l: usize| w8(w[(3 * ky + kx) * c + ch(l)]);
-                wv[g][ky][0][h] = m256i::from(core::array::from_fn::<i32, 8, _>(|l| {
-                    pair(tw(0, l), tw(1, l))
-                }));
-                // Lane f + c holds (x0, x1)[f + c]: tap (ky, 2) is its x1 at stride 1 (the
-                // row shifted by two pixels), its x0 at stride 2 (the next even pixel).
-                wv[g][ky][1][h] = m256i::from(core::array::from_fn::<i32, 8, _>(|l| {
-                    if st == 1 {
-                        pair(0, tw(2, l))
+                let (mut p01, mut p2) = ([0i32; 8], [0i32; 8]);
+                for l in 0..8 {
+                    let tw = |kx: usize| w8(w[(3 * ky + kx) * c + ch(l)]);
+                    p01[l] = pair(tw(0), tw(1));
+                    // Lane f + c holds (x0, x1)[f + c]: tap (ky, 2) is its x1 at stride 1 (the
+                    // row shifted by two pixels), its x0 at stride 2 (the next even pixel).
+                    p2[l] = if st == 1 {
+                        pair(0, tw(2))
                     } else {
-                        pair(tw(2, l), 0)
-                    }
-                }));
+                        pair(tw(2), 0)
+                    };
+                }
+                wv[g][ky][0][h] = m256i::from(p01);
+                wv[g][ky][1][h] = m256i::from(p2);
             }
         }
     }
+    let nar = prep.nar.is_some();
     macro_rules! dw {
         ($n:literal) => {
             DwLayer::<$n> {
@@ -746,7 +771,7 @@ pub fn depthwise3x3(
             .run_sized(src, s, os, out)
         };
     }
-    if nar.is_some() {
+    if nar {
         dw!(true);
     } else {
         dw!(false);
@@ -1185,9 +1210,10 @@ pub fn conv3x3_image(
         return None;
     }
     let st = layer.stride;
-    let zero_fb = |c: usize| layer.channels.get(c).0;
-    let nar = layer_narrows(layer, 4, 9, false, quant::X_MAX_IMAGE);
-    let rqs: [RqV; 4] = core::array::from_fn(|c| rq_lanes(layer, &zero_fb, |_| c, nar.as_ref()));
+    // `in_zp = 0`: the folded biases are the biases.
+    let prep = Prep::new(layer, 4, 9, false, quant::X_MAX_IMAGE);
+    let nar = prep.nar.is_some();
+    let rqs: [RqV; 4] = core::array::from_fn(|c| rq_lanes(layer, &prep, |_| c));
     // wv[c][k], every lane: (w[c][2k], w[c][2k + 1]) (tap 9 is zero).
     let wv: [[m256i; 5]; 4] = core::array::from_fn(|c| {
         core::array::from_fn(|k| {
@@ -1206,7 +1232,7 @@ pub fn conv3x3_image(
         rqs,
         out: Out::new(layer),
     };
-    if nar.is_some() {
+    if nar {
         k.run::<true>(src, row_stride, s, os, st, out);
     } else {
         k.run::<false>(src, row_stride, s, os, st, out);
@@ -1569,15 +1595,11 @@ pub fn conv3x3(
             }
         }
     }
-    let fb = |co: usize| {
-        let wc = &w[co * 9 * cin..(co + 1) * 9 * cin];
-        let ws = wc.iter().fold(0i32, |t, &v| t.wrapping_add(w8(v)));
-        layer.channels.get(co).0.wrapping_sub(zp.wrapping_mul(ws))
-    };
-    let nar = layer_narrows(layer, cout, 9 * cin, false, quant::X_MAX_I8);
+    let prep = Prep::new(layer, cout, 9 * cin, false, quant::X_MAX_I8);
+    let nar = prep.nar.is_some();
     let rqs: [RqV; MAX_CONV_OUT] = core::array::from_fn(|co| {
         let c = co.min(cout - 1);
-        rq_lanes(layer, &|_| fb(c), |_| c, nar.as_ref())
+        rq_lanes(layer, &prep, |_| c)
     });
     macro_rules! head {
         ($n:literal) => {
@@ -1592,7 +1614,7 @@ pub fn conv3x3(
             .run_any(nc, src, row_stride, s, os, out)
         };
     }
-    if nar.is_some() {
+    if nar {
         head!(true);
     } else {
         head!(false);

@@ -159,6 +159,12 @@ pub fn acc_bound(bias: i32, zp: i32, weights: impl IntoIterator<Item = i8>, x_ma
     let (sum, abs) = weights.into_iter().fold((0i64, 0u64), |(s, a), w| {
         (s + i64::from(w), a + u64::from(w.unsigned_abs()))
     });
+    acc_bound_of_sums(bias, zp, sum, abs, x_max)
+}
+
+/// [`acc_bound`] from the channel's weight sum `Σw` and absolute sum `Σ|w|`.
+#[inline]
+pub fn acc_bound_of_sums(bias: i32, zp: i32, sum: i64, abs: u64, x_max: u64) -> u64 {
     (i64::from(bias) - i64::from(zp) * sum)
         .unsigned_abs()
         .saturating_add(x_max.saturating_mul(abs))
