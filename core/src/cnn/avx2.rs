@@ -26,7 +26,11 @@
 //!
 //! The activation zero point is folded into the bias (`bias − z·Σw`, wrapping `i32`, exact).
 //! Requantisation is [`super::quant::requantize`] for multipliers `M < 1/4` (`s ≥ 32`, every
-//! channel of a quantised network: see `super::wide::rq_hi`) on eight lanes at a time; a layer
+//! channel of a quantised network: see `super::wide::rq_hi`) on eight lanes at a time, in one of
+//! two forms chosen per layer: where every channel's multiplier has a [`Narrow`] form for its
+//! accumulator bound (the exporter's multipliers, [`Multiplier::for_bound`]), five instructions
+//! with a 32-bit product (`vpmulld`, the sign's −1, one add with the output zero point folded
+//! in, `vpsravd`); otherwise ten, from the 64-bit products of the Q31 mantissa. A layer
 //! with a larger multiplier, a channel count these kernels do not cover, or rows wider than the
 //! stack buffers goes to [`super::wide`] (each kernel returns `None` then).
 //!
@@ -1094,16 +1098,39 @@ fn stage_pairs_s2(dst: &mut [[i32; 8]], line: Option<&[i8]>, w: usize, c: usize,
         }
     };
     if c.is_multiple_of(16) {
-        // Output pixel j's 16-channel groups in turn (no index divided per group).
-        let (mut j, mut ch0) = (0usize, 0);
-        for d in dst.chunks_exact_mut(2) {
-            // Pixel 2j − 1 wraps to a huge index for j = 0: the pad.
-            put_pairs(d, px16((2 * j).wrapping_sub(1), ch0), px16(2 * j, ch0));
-            ch0 += 16;
-            if ch0 == c {
-                (j, ch0) = (j + 1, 0);
+        // Output pixel j's 16-channel groups in turn (no index divided per group), `c / 16`
+        // groups a pixel.
+        let per = c / 16;
+        let edge = |d: &mut [[i32; 8]], j0: usize| {
+            let (mut j, mut ch0) = (j0, 0);
+            for d in d.chunks_exact_mut(2) {
+                // Pixel 2j − 1 wraps to a huge index for j = 0: the pad.
+                put_pairs(d, px16((2 * j).wrapping_sub(1), ch0), px16(2 * j, ch0));
+                ch0 += 16;
+                if ch0 == c {
+                    (j, ch0) = (j + 1, 0);
+                }
             }
+        };
+        // Pixel 0 (pad on its left), then the interior: pixel j ≥ 1 reads the 2c bytes
+        // [x(2j − 1) | x(2j)], whole in the row for j ≤ (w − 1) / 2, without a check per group;
+        // then the rest (the right pad and the lanes past the row).
+        let (first, rest) = dst.split_at_mut((2 * per).min(dst.len()));
+        edge(first, 0);
+        let wins = line
+            .and_then(|l| l.get(c..))
+            .unwrap_or(&[])
+            .chunks_exact(2 * c);
+        let mut done = 0;
+        for (win, d) in wins.zip(rest.chunks_exact_mut(2 * per)) {
+            let (a, b) = win.split_at(c);
+            let pairs = a.as_chunks::<16>().0.iter().zip(b.as_chunks::<16>().0);
+            for (d, (a, b)) in d.chunks_exact_mut(2).zip(pairs) {
+                put_pairs(d, m128i::from(*a), m128i::from(*b));
+            }
+            done += 1;
         }
+        edge(&mut rest[2 * per * done..], 1 + done);
         return;
     }
     match c {
@@ -1142,29 +1169,41 @@ fn pairs_s2_window<const C: usize>(dst: &mut [[i32; 8]], line: Option<&[i8]>, w:
     };
     let order = m256i::from(order);
     let span = 32 / C;
-    for (k, d) in dst.chunks_exact_mut(2).enumerate() {
-        let p0 = span * k;
-        let direct = line
-            .filter(|_| p0 >= 1 && p0 - 1 + span <= w)
-            .and_then(|l| l.get(C * (p0 - 1)..C * (p0 - 1) + 32))
-            .and_then(|v| <&[i8; 32]>::try_from(v).ok());
-        let win = match direct {
-            Some(v) => m256i::from(*v),
-            None => {
-                // The row's ends: pixel by pixel, the zero point outside the row.
-                let mut b = [zp; 32];
-                for (i, px) in b.as_chunks_mut::<C>().0.iter_mut().enumerate() {
-                    let p = (p0 + i).wrapping_sub(1);
-                    if let Some(x) = line.filter(|_| p < w).and_then(|l| l.get(p * C..p * C + C)) {
-                        px.copy_from_slice(x);
-                    }
-                }
-                m256i::from(b)
-            }
-        };
+    let put = |d: &mut [[i32; 8]], win: m256i| {
         let v = shuffle_av_i8z_half_m256i(win, order);
-        d[0] = convert_to_i16_m256i_from_i8_m128i(extract_m128i_m256i::<0>(v)).into();
-        d[1] = convert_to_i16_m256i_from_i8_m128i(extract_m128i_m256i::<1>(v)).into();
+        if let [d0, d1] = d {
+            *d0 = convert_to_i16_m256i_from_i8_m128i(extract_m128i_m256i::<0>(v)).into();
+            *d1 = convert_to_i16_m256i_from_i8_m128i(extract_m128i_m256i::<1>(v)).into();
+        }
+    };
+    // Group k's window pixel by pixel, the zero point outside the row (the row's ends).
+    let edge = |k: usize| {
+        let p0 = span * k;
+        let mut b = [zp; 32];
+        for (i, px) in b.as_chunks_mut::<C>().0.iter_mut().enumerate() {
+            let p = (p0 + i).wrapping_sub(1);
+            if let Some(x) = line.filter(|_| p < w).and_then(|l| l.get(p * C..p * C + C)) {
+                px.copy_from_slice(x);
+            }
+        }
+        m256i::from(b)
+    };
+    let mut groups = dst.chunks_exact_mut(2);
+    if let Some(d) = groups.next() {
+        put(d, edge(0));
+    }
+    // Groups k ≥ 1 whose window (bytes 32k − C ‥ 32k − C + 32) is whole in the row, straight
+    // from it without a check per group; then the rest.
+    let wins = line.and_then(|l| l.get(32 - C..)).unwrap_or(&[]);
+    let mut k = 1;
+    // The windows first in the zip: when they run out, no group is taken and dropped.
+    for (win, d) in wins.as_chunks::<32>().0.iter().zip(groups.by_ref()) {
+        put(d, m256i::from(*win));
+        k += 1;
+    }
+    for d in groups {
+        put(d, edge(k));
+        k += 1;
     }
 }
 
