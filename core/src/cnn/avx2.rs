@@ -201,6 +201,20 @@ fn rq_lanes(layer: &Layer<'_>, prep: &Prep, ch: impl Fn(usize) -> usize) -> RqV 
     }
 }
 
+/// Runs `$body` with the constant `$r` set to `$nar`: the kernel instance requantising narrow
+/// (`true`) or from the Q31 mantissa (`false`, see [`rq`]).
+macro_rules! with_rq {
+    ($nar:expr, $r:ident => $body:expr) => {
+        if $nar {
+            const $r: bool = true;
+            $body
+        } else {
+            const $r: bool = false;
+            $body
+        }
+    };
+}
+
 /// Eight lanes requantised (`acc` already holds the folded bias): `N`, a narrow layer, by
 /// [`Narrow::requantize_plus`] (the output zero point added); otherwise
 /// `super::wide::rq_hi` (the zero point added by [`Out::pack4`]).
@@ -382,27 +396,20 @@ fn pointwise_impl(
     }
     let n = s.h * s.w;
     let out = &mut out[..n * cout];
-    macro_rules! pw {
-        ($n:literal) => {
-            Pw::<$n> {
-                res,
-                src: &src[..n * cin],
-                cin,
-                kp,
-                nb,
-                cout,
-                wv: &lanes[..kp * nb],
-                rq: &rqs,
-                out: Out::new(layer),
-            }
-            .run_all(out)
-        };
-    }
-    if nar {
-        pw!(true);
-    } else {
-        pw!(false);
-    }
+    with_rq!(nar, R => {
+        Pw::<R> {
+            res,
+            src: &src[..n * cin],
+            cin,
+            kp,
+            nb,
+            cout,
+            wv: &lanes[..kp * nb],
+            rq: &rqs,
+            out: Out::new(layer),
+        }
+        .run_all(out)
+    });
     Some(Ok(os))
 }
 
@@ -761,25 +768,18 @@ pub fn depthwise3x3(
         }
     }
     let nar = prep.nar.is_some();
-    macro_rules! dw {
-        ($n:literal) => {
-            DwLayer::<$n> {
-                c,
-                st,
-                sets,
-                zp8: zp as i8,
-                wv: &wv,
-                rqs: &rqs,
-                out: Out::new(layer),
-            }
-            .run_sized(src, s, os, out)
-        };
-    }
-    if nar {
-        dw!(true);
-    } else {
-        dw!(false);
-    }
+    with_rq!(nar, R => {
+        DwLayer::<R> {
+            c,
+            st,
+            sets,
+            zp8: zp as i8,
+            wv: &wv,
+            rqs: &rqs,
+            out: Out::new(layer),
+        }
+        .run_sized(src, s, os, out)
+    });
     Some(Ok(os))
 }
 
@@ -1271,11 +1271,7 @@ pub fn conv3x3_image(
         rqs,
         out: Out::new(layer),
     };
-    if nar {
-        k.run::<true>(src, row_stride, s, os, st, out);
-    } else {
-        k.run::<false>(src, row_stride, s, os, st, out);
-    }
+    with_rq!(nar, R => k.run::<R>(src, row_stride, s, os, st, out));
     Some(Ok(os))
 }
 
@@ -1640,24 +1636,17 @@ pub fn conv3x3(
         let c = co.min(cout - 1);
         rq_lanes(layer, &prep, |_| c)
     });
-    macro_rules! head {
-        ($n:literal) => {
-            Head::<$n> {
-                cin,
-                cout,
-                zp8: zp as i8,
-                wv: &wv,
-                rqs: &rqs,
-                out: Out::new(layer),
-            }
-            .run_any(nc, src, row_stride, s, os, out)
-        };
-    }
-    if nar {
-        head!(true);
-    } else {
-        head!(false);
-    }
+    with_rq!(nar, R => {
+        Head::<R> {
+            cin,
+            cout,
+            zp8: zp as i8,
+            wv: &wv,
+            rqs: &rqs,
+            out: Out::new(layer),
+        }
+        .run_any(nc, src, row_stride, s, os, out)
+    });
     Some(Ok(os))
 }
 
