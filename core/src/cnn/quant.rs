@@ -78,7 +78,8 @@ impl Multiplier {
         if t == 0 {
             return Some(q);
         }
-        // m = f · 2^(shift + 1 − 31 − 1)… rounded afresh from the real value, not from `q`.
+        // The real mantissa on `q`'s scale (`m = f · 2^(shift − 31)`, `f ∈ [2³⁰, 2³¹]`), rounded
+        // afresh to `bits` bits from the real value, not from `q`'s rounded one.
         let f = m / crate::math::pow(2.0f64, f64::from(i32::from(q.shift) - 31));
         let mut r = crate::math::round(f / f64::from(1u32 << t)) as i64;
         let mut shift = q.shift;
@@ -174,7 +175,7 @@ pub fn acc_bound_of_sums(bias: i32, zp: i32, sum: i64, abs: u64, x_max: u64) -> 
 /// x · mant · 2^−k` exactly (`mant` is the mantissa without its trailing zero bits).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Narrow {
-    /// The mantissa's significant bits (odd, or the mantissa's leading bit alone).
+    /// The mantissa without its trailing zero bits (odd).
     pub mant: i32,
     /// The right shift, `1 ≤ k ≤ 23`.
     pub k: u32,
