@@ -195,7 +195,7 @@ pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Vec<u8>> {
                         as i32;
                     // The channel's quantised weights, and the largest input magnitude its kernel
                     // sums them over (the image's `u8` pixels, or int8 bytes).
-                    let qws: Vec<i8> = w.iter().map(|&v| qw(v) as i8).collect();
+                    let qws = w.iter().map(|&v| qw(v) as i8);
                     let x_max = if c.input == 0 {
                         ivslam_core::cnn::quant::X_MAX_IMAGE
                     } else {
