@@ -9,13 +9,14 @@
 //!   (`[cin/2][cout]` weight vectors built once per call); each pixel's input pair is one
 //!   broadcast `i32`, and `P × NB` accumulators stay in registers over the reduction;
 //! - **depthwise**: a lane holds a `(pixel, channel)` of a flattened output row, its pair two
-//!   taps (tap rows interleaved bytewise, then sign-extended); the nine taps are four pairs and
-//!   one tap paired with zero. Input rows are staged once as pair rows (the zero point in the
-//!   pad, so border pixels need no special case): at stride 1 from the padded row and the same
-//!   row one pixel on, at stride 2 straight from the tensor's odd and even columns, so the taps
-//!   of consecutive outputs are contiguous. At stride 1 two output rows are computed a pass
-//!   over their four input rows, so each pair piece, weight and requantisation vector loaded
-//!   serves both;
+//!   taps. At stride 1 the input rows are staged once as `i16` rows (padded by a pixel of zero
+//!   point, so border pixels need no special case) and the pairs formed in registers by
+//!   `vpunpck{l,h}wd` of the row and the row one pixel on; two output rows are computed a pass
+//!   over their four input rows, every piece loaded serving both, and the third tap column is
+//!   paired vertically (the rows' 18 taps in ten `vpmaddwd` per eight lanes, not twelve). At
+//!   stride 2 the rows are staged as pair rows straight from the tensor's odd and even columns
+//!   (tap rows interleaved bytewise, then sign-extended), so the taps of consecutive outputs are
+//!   contiguous: four pairs and one tap paired with zero;
 //! - **projection + residual add**: a pointwise layer whose output only feeds the in-place add
 //!   onto a skip input is run with the add applied to each packed 32-byte piece before it is
 //!   stored (over the skip input), so the projection is never written nor re-read;
@@ -35,8 +36,8 @@
 //! stack buffers goes to [`super::wide`] (each kernel returns `None` then).
 //!
 //! Stack per call (host only; this module is not compiled for the Cortex-M7): the depthwise
-//! staging is sized to the row in three classes, at most ≈ 137 KiB for Kitti-width rows
-//! (stride 1: four 8 KiB-lane `i32` pair rows plus one byte row; stride 2: three pair rows);
+//! staging is sized to the row in three classes, at most ≈ 97 KiB for Kitti-width rows
+//! (stride 1: four 8 KiB-lane `i16` rows; stride 2: three `i32` pair rows);
 //! the 3×3 head ≈ 35 KiB, the stem ≈ 10 KiB, pointwise ≈ 9 KiB. No buffer lives across calls.
 
 use safe_arch::*;
@@ -274,6 +275,27 @@ impl Out {
         };
         let x = pack_i16_to_i8_m256i(ab, cd);
         let x = shuffle_av_i32_all_m256i(x, m256i::from([0i32, 4, 1, 5, 2, 6, 3, 7]));
+        min_i8_m256i(max_i8_m256i(x, self.lo), self.hi)
+    }
+}
+
+impl Out {
+    /// The halves ([`half_lane`]) of two 16-lane chunks a and b, requantised `i32` → 32 bytes
+    /// `a0‥15 b0‥15`, as [`Self::pack4`].
+    #[inline(always)]
+    fn pack_halves<const N: bool>(&self, a0: m256i, a1: m256i, b0: m256i, b1: m256i) -> m256i {
+        // Per 128-bit half, the halves' low (high) four lanes are chunk lanes 0‥7 (8‥15).
+        let (a, b) = (pack_i32_to_i16_m256i(a0, a1), pack_i32_to_i16_m256i(b0, b1));
+        let (a, b) = if N {
+            (a, b)
+        } else {
+            (
+                add_saturating_i16_m256i(a, self.zp),
+                add_saturating_i16_m256i(b, self.zp),
+            )
+        };
+        let x = pack_i16_to_i8_m256i(a, b);
+        let x = shuffle_av_i32_all_m256i(x, m256i::from([0i32, 1, 4, 5, 2, 3, 6, 7]));
         min_i8_m256i(max_i8_m256i(x, self.lo), self.hi)
     }
 }
@@ -743,27 +765,38 @@ pub fn depthwise3x3(
     // Per 16-lane chunk of the period: requantisation and weights of both halves.
     let sets = period / 16;
     let mut rqs = [[RqV::zero(); 2]; MAX_CHANNELS / 16];
-    // wv[g][ky][j][h]: j = 0 pairs taps (ky, 0) and (ky, 1), j = 1 pairs (ky, 2) with zero.
+    // Stride 2, wv[g][ky][j][h]: j = 0 pairs taps (ky, 0) and (ky, 1), j = 1 pairs (ky, 2) with
+    // zero; half h is lanes 8h‥8h + 8 of the chunk.
     let mut wv = [[[[zeroed_m256i(); 2]; 2]; 3]; MAX_CHANNELS / 16];
+    // Stride 1, wv1[g][h]: the weights of `dw16_rows2`, half h being lanes `half_lane(h, ·)`.
+    let mut wv1 = [[[zeroed_m256i(); 7]; 2]; MAX_CHANNELS / 16];
+    let vec = |f: &dyn Fn(usize) -> i32| m256i::from(core::array::from_fn::<i32, 8, _>(f));
     for g in 0..sets {
         for h in 0..2 {
-            let ch = |l: usize| (16 * g + 8 * h + l) % c;
+            let ch = |k: usize| {
+                let l = if st == 1 { half_lane(h, k) } else { 8 * h + k };
+                (16 * g + l) % c
+            };
             rqs[g][h] = rq_lanes(layer, &prep, ch);
-            for ky in 0..3 {
-                let (mut p01, mut p2) = ([0i32; 8], [0i32; 8]);
-                for l in 0..8 {
-                    let tw = |kx: usize| w8(w[(3 * ky + kx) * c + ch(l)]);
-                    p01[l] = pair(tw(0), tw(1));
-                    // Lane f + c holds (x0, x1)[f + c]: tap (ky, 2) is its x1 at stride 1 (the
-                    // row shifted by two pixels), its x0 at stride 2 (the next even pixel).
-                    p2[l] = if st == 1 {
-                        pair(0, tw(2))
-                    } else {
-                        pair(tw(2), 0)
-                    };
+            let tw = |k: usize, ky: usize, kx: usize| w8(w[(3 * ky + kx) * c + ch(k)]);
+            if st == 1 {
+                let d = &mut wv1[g][h];
+                for (ky, d) in d[..3].iter_mut().enumerate() {
+                    *d = vec(&|k| pair(tw(k, ky, 0), tw(k, ky, 1)));
                 }
-                wv[g][ky][0][h] = m256i::from(p01);
-                wv[g][ky][1][h] = m256i::from(p2);
+                // Tap (·, 2): a's kernel rows 1, 2 and b's 0, 1 on input rows 1, 2; a's row 0
+                // and b's row 2 on input rows 0, 3.
+                d[3] = vec(&|k| pair(tw(k, 1, 2), tw(k, 2, 2)));
+                d[4] = vec(&|k| pair(tw(k, 0, 2), tw(k, 1, 2)));
+                d[5] = vec(&|k| pair(tw(k, 0, 2), 0));
+                d[6] = vec(&|k| pair(0, tw(k, 2, 2)));
+            } else {
+                for (ky, d) in wv[g].iter_mut().enumerate() {
+                    d[0][h] = vec(&|k| pair(tw(k, ky, 0), tw(k, ky, 1)));
+                    // Lane f + c holds (x0, x1)[f + c]: tap (ky, 2) is its x0 (the next even
+                    // pixel).
+                    d[1][h] = vec(&|k| pair(tw(k, ky, 2), 0));
+                }
             }
         }
     }
@@ -775,7 +808,9 @@ pub fn depthwise3x3(
             sets,
             zp8: zp as i8,
             wv: &wv,
+            wv1: &wv1,
             rqs: &rqs,
+
             out: Out::new(layer),
         }
         .run_sized(src, s, os, out)
@@ -790,6 +825,8 @@ struct DwLayer<'a, const R: bool> {
     sets: usize,
     zp8: i8,
     wv: &'a [[[[m256i; 2]; 2]; 3]; MAX_CHANNELS / 16],
+    /// Stride 1: per set and half ([`half_lane`]), the weights of [`dw16_rows2`].
+    wv1: &'a [[[m256i; 7]; 2]; MAX_CHANNELS / 16],
     rqs: &'a [[RqV; 2]; MAX_CHANNELS / 16],
     out: Out,
 }
@@ -902,38 +939,28 @@ impl<const R: bool> DwLayer<'_, R> {
     }
 
     /// Stride 1, two output rows a pass: rows `oy` and `oy + 1` read the four input rows
-    /// `oy − 1 ‥ oy + 2`, so each staged pair piece, weight vector and requantisation parameter
-    /// loaded serves both (8 pair loads per 16 lanes of two rows, where one row at a time takes
-    /// 6 per row); the load ports bound this loop on CPUs with two `vpmaddwd` ports.
+    /// `oy − 1 ‥ oy + 2`, staged once each as `i16` rows; each piece loaded serves both rows,
+    /// and the pairs are formed in registers ([`dw16_rows2`]).
     fn run_s1<const N: usize>(&self, src: &[i8], s: Shape, os: Shape, out: &mut [i8]) {
         let (c, sets, zp8) = (self.c, self.sets, self.zp8);
-        let (wv, rqs, out_q) = (self.wv, self.rqs, &self.out);
-        let mut ta = [zp8; N];
-        // Staged rows as sign-extended tap pairs, in a ring indexed by (iy + 1) mod 4: lane f of
-        // a row holds (x0[f], x1[f]), x0 the row padded by one pixel of zero point and x1 = x0
-        // shifted by one pixel. Taps (ky, 0), (ky, 1) of output lane f are lane f of kernel row
-        // ky's pair row; tap (ky, 2) is lane f + c.
-        let mut hp = [[0i32; N]; 4];
+        let (wv, rqs, out_q) = (self.wv1, self.rqs, &self.out);
+        // Staged rows, sign-extended, in a ring indexed by (iy + 1) mod 4: the row padded by one
+        // pixel of zero point each side; past it the zero point too (set here, never written).
+        let mut hp = [[i16::from(zp8); N]; 4];
         let mut tag = [isize::MIN; 4];
-        let (flat, row, nch, lanes) = self.geometry(s, os);
+        let (flat, row, nch, _) = self.geometry(s, os);
+        let padded = (s.w + 2) * c;
         let next = |g: usize| if g + 1 == sets { 0 } else { g + 1 };
         for oy in (0..os.h).step_by(2) {
             ring_update(oy, 1, s.h, &mut tag, |r, iy| {
                 let line = iy.map(|iy| &src[iy * row..(iy + 1) * row]);
-                let (dst, _) = hp[r][..lanes].as_chunks_mut::<8>();
-                stage(&mut ta, line, s.w, c, zp8);
-                let (x0, _) = ta.as_chunks::<16>();
-                let (x1, _) = ta[c..].as_chunks::<16>();
-                for (d, (a, b)) in dst.chunks_exact_mut(2).zip(x0.iter().zip(x1)) {
-                    put_pairs(d, m128i::from(*a), m128i::from(*b));
-                }
+                stage16(&mut hp[r][..padded], line, c, zp8);
             });
-            // Per input row r (oy − 1 + r) the pair rows at lane 0 and lane c, as 16-lane
-            // pieces cut to one length.
-            let pr: [&[[[i32; 8]; 2]]; 8] = core::array::from_fn(|t| {
-                let rr = &hp[(oy + t / 2) % 4];
-                let off = if t % 2 == 0 { 0 } else { c };
-                rr[off..].as_chunks::<8>().0.as_chunks::<2>().0
+            // Per input row r (oy − 1 + r) the row at lanes 0, c and 2c (taps kx 0, 1, 2), as
+            // 16-lane pieces cut to one length.
+            let pr: [&[[i16; 16]]; 12] = core::array::from_fn(|t| {
+                let rr = &hp[(oy + t / 3) % 4];
+                rr[(t % 3) * c..].as_chunks::<16>().0
             });
             let n = pr.iter().map(|t| t.len()).min().unwrap_or(0).min(nch);
             let (ra, rb) = out[oy * flat..].split_at_mut(flat);
@@ -946,8 +973,8 @@ impl<const R: bool> DwLayer<'_, R> {
             if rb.len() == flat {
                 let (b16, _) = rb.as_chunks_mut::<16>();
                 let whole = n.min(a16.len());
-                let p: [&[[[i32; 8]; 2]]; 8] = pr.map(|t| t.get(..whole).unwrap_or(&[]));
-                let [p0, p1, p2, p3, p4, p5, p6, p7] = p;
+                let p: [&[[i16; 16]]; 12] = pr.map(|t| t.get(..whole).unwrap_or(&[]));
+                let [p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11] = p;
                 let rows = p0
                     .iter()
                     .zip(p1)
@@ -956,12 +983,18 @@ impl<const R: bool> DwLayer<'_, R> {
                     .zip(p4)
                     .zip(p5)
                     .zip(p6)
-                    .zip(p7);
-                for ((oa, ob), (((((((x0, x1), x2), x3), x4), x5), x6), x7)) in
-                    a16.iter_mut().zip(b16.iter_mut()).zip(rows)
+                    .zip(p7)
+                    .zip(p8)
+                    .zip(p9)
+                    .zip(p10)
+                    .zip(p11);
+                for (
+                    (oa, ob),
+                    (((((((((((x0, x1), x2), x3), x4), x5), x6), x7), x8), x9), x10), x11),
+                ) in a16.iter_mut().zip(b16.iter_mut()).zip(rows)
                 {
-                    let x = [x0, x1, x2, x3, x4, x5, x6, x7];
-                    let t: [i8; 32] = dw_rows2::<R>(&x, &wv[g & 3], &rqs[g & 3], out_q).into();
+                    let x = [x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11];
+                    let t: [i8; 32] = dw16_rows2::<R>(&x, &wv[g & 3], &rqs[g & 3], out_q).into();
                     oa.copy_from_slice(&t[..16]);
                     ob.copy_from_slice(&t[16..]);
                     g = next(g);
@@ -971,9 +1004,9 @@ impl<const R: bool> DwLayer<'_, R> {
             // The rest (the row's ragged last chunk, or every chunk of a lone last row).
             while i < n {
                 // `i < n`, every row's piece count: the zero piece is never taken.
-                let x: [&[[i32; 8]; 2]; 8] =
-                    core::array::from_fn(|t| pr[t].get(i).unwrap_or(&[[0; 8]; 2]));
-                let t: [i8; 32] = dw_rows2::<R>(&x, &wv[g & 3], &rqs[g & 3], out_q).into();
+                let x: [&[i16; 16]; 12] =
+                    core::array::from_fn(|t| pr[t].get(i).unwrap_or(&[0; 16]));
+                let t: [i8; 32] = dw16_rows2::<R>(&x, &wv[g & 3], &rqs[g & 3], out_q).into();
                 let f0 = 16 * i;
                 let m = (flat - f0).min(16);
                 if let Some(d) = ra.get_mut(f0..f0 + m) {
@@ -989,34 +1022,84 @@ impl<const R: bool> DwLayer<'_, R> {
     }
 }
 
-/// One 16-lane chunk of two output rows a and b (stride 1): `x[2r]`, `x[2r + 1]` are the pair
-/// pieces at lane 0 and lane c of input row r (row a's kernel row r, row b's r − 1). Returns
-/// the chunk packed: row a's 16 bytes, then row b's.
+/// Lane `k` of half `h` of a 16-lane chunk, in the order `vpunpck{l,h}wd` pair it (within each
+/// 128-bit half: lanes 0‥3 and 8‥11 from the low unpack, 4‥7 and 12‥15 from the high).
+const fn half_lane(h: usize, k: usize) -> usize {
+    (k / 4) * 8 + 4 * h + k % 4
+}
+
+/// One 16-lane chunk of two output rows a and b (stride 1) from `i16` rows: `x[3r + kx]` is input
+/// row r's piece at tap kx (row a's kernel row r, row b's r − 1). Per half (lanes
+/// [`half_lane`]): taps (ky, 0), (ky, 1) paired horizontally; tap (·, 2) of rows 1 and 2 paired
+/// vertically (a's kernel rows 1, 2 and b's 0, 1); rows 0 and 3 at tap 2 paired too (a's tap
+/// (0, 2) and b's (2, 2), each against a zero weight): ten `vpmaddwd` per half for the two
+/// rows' 18 taps. `wg[h]`: the three horizontal weight pairs, a's and b's vertical pair, a's and
+/// b's corner pair. Returns the chunk packed: row a's 16 bytes, then row b's.
 #[inline(always)]
-fn dw_rows2<const R: bool>(
-    x: &[&[[i32; 8]; 2]; 8],
-    wg: &[[[m256i; 2]; 2]; 3],
+fn dw16_rows2<const R: bool>(
+    x: &[&[i16; 16]; 12],
+    wg: &[[m256i; 7]; 2],
     rg: &[RqV; 2],
     out: &Out,
 ) -> m256i {
+    let ld = |t: usize| m256i::from(*x[t]);
+    let (u, v, w): ([m256i; 4], [m256i; 4], [m256i; 4]) = (
+        core::array::from_fn(|r| ld(3 * r)),
+        core::array::from_fn(|r| ld(3 * r + 1)),
+        core::array::from_fn(|r| ld(3 * r + 2)),
+    );
     let mut q = [zeroed_m256i(); 4];
     for h in 0..2 {
-        let (mut a, mut b) = (rg[h].fb, rg[h].fb);
-        for j in 0..2 {
-            for r in 0..4 {
-                let v = m256i::from(x[2 * r + j][h]);
-                if r < 3 {
-                    a = add_i32_m256i(a, mul_i16_horizontal_add_m256i(v, wg[r][j][h]));
-                }
-                if r > 0 {
-                    b = add_i32_m256i(b, mul_i16_horizontal_add_m256i(v, wg[r - 1][j][h]));
-                }
+        let un = |a: m256i, b: m256i| {
+            if h == 0 {
+                unpack_low_i16_m256i(a, b)
+            } else {
+                unpack_high_i16_m256i(a, b)
             }
-        }
+        };
+        let hz: [m256i; 4] = core::array::from_fn(|r| un(u[r], v[r]));
+        let vt = un(w[1], w[2]);
+        let cn = un(w[0], w[3]);
+        let k = &wg[h];
+        let md = mul_i16_horizontal_add_m256i;
+        let a = add_i32_m256i(
+            add_i32_m256i(add_i32_m256i(rg[h].fb, md(hz[0], k[0])), md(hz[1], k[1])),
+            add_i32_m256i(add_i32_m256i(md(hz[2], k[2]), md(vt, k[3])), md(cn, k[5])),
+        );
+        let b = add_i32_m256i(
+            add_i32_m256i(add_i32_m256i(rg[h].fb, md(hz[1], k[0])), md(hz[2], k[1])),
+            add_i32_m256i(add_i32_m256i(md(hz[3], k[2]), md(vt, k[4])), md(cn, k[6])),
+        );
         q[h] = rq::<R>(a, &rg[h]);
         q[2 + h] = rq::<R>(b, &rg[h]);
     }
-    out.pack4::<R>(q[0], q[1], q[2], q[3])
+    out.pack_halves::<R>(q[0], q[1], q[2], q[3])
+}
+
+/// Stages one input row for the stride-1 depthwise: `a` (`(w + 2)·c` lanes) = the row
+/// sign-extended to `i16`, padded by one pixel of zero point each side (`None`: all zero point).
+fn stage16(a: &mut [i16], line: Option<&[i8]>, c: usize, zp: i8) {
+    let z = i16::from(zp);
+    let Some(line) = line else {
+        a.fill(z);
+        return;
+    };
+    let Some((head, rest)) = a.split_at_mut_checked(c) else {
+        return;
+    };
+    head.fill(z);
+    let Some((mid, tail)) = rest.split_at_mut_checked(line.len()) else {
+        return;
+    };
+    tail.fill(z);
+    let (d16, dr) = mid.as_chunks_mut::<16>();
+    let (s16, sr) = line.as_chunks::<16>();
+    for (d, s) in d16.iter_mut().zip(s16) {
+        *d = convert_to_i16_m256i_from_i8_m128i(m128i::from(*s)).into();
+    }
+    for (d, &s) in dr.iter_mut().zip(sr) {
+        *d = i16::from(s);
+    }
 }
 
 /// One 16-lane chunk `i` of a depthwise output row: per kernel row, the pair (kx 0, 1) and the
