@@ -348,6 +348,21 @@ fn ok<T>(r: Result<T, KernelError>) -> Result<T, Option<Result<T, KernelError>>>
 // ------------------------------------------------------------------------------------------
 // Pointwise.
 
+/// Bytes `src` (whole pixels of an even channel count) sign-extended into `i16` pairs, one
+/// pair per `i32` of `dst`.
+#[inline(always)]
+fn stage_pairs(dst: &mut [i32], src: &[i8]) {
+    let (src16, rest) = src.as_chunks::<16>();
+    let (head, tail) = dst.split_at_mut((src16.len() * 8).min(dst.len()));
+    for (d, s) in head.as_chunks_mut::<8>().0.iter_mut().zip(src16) {
+        let d: &mut [i8; 32] = bytemuck::cast_mut(d);
+        store_unaligned_m256i(d, convert_to_i16_m256i_from_i8_m128i(m128i::from(*s)));
+    }
+    for (d, v) in tail.iter_mut().zip(rest.as_chunks::<2>().0) {
+        *d = pair(i32::from(v[0]), i32::from(v[1]));
+    }
+}
+
 /// [`ops::pointwise`] with AVX2 (see the module docs); `None` when the layer is not covered.
 pub fn pointwise(
     src: &[i8],
@@ -502,48 +517,40 @@ impl<const N: bool> Pw<'_, N> {
             }
         }
         let cin = 2 * KP;
-        let mut tiles = self.src.chunks_exact(P * cin);
+        // Pixels are staged (sign-extended into pairs) a block at a time, ahead of the tiles
+        // that read them: a tile's broadcasts then never wait on its own staging stores.
+        const BLOCK: usize = 32;
+        let mut xs = [[0i32; KP]; BLOCK];
         let mut p0 = 0;
-        for t in tiles.by_ref() {
-            let q = self.tile_k::<NB, P, KP>(&wb, t, b0);
-            self.emit::<NB, P>(&q, b0, p0, out);
-            p0 += P;
-        }
-        for t in tiles.remainder().chunks_exact(cin) {
-            let q = self.tile_k::<NB, 1, KP>(&wb, t, b0);
-            self.emit::<NB, 1>(&q, b0, p0, out);
-            p0 += 1;
+        for blk in self.src.chunks(BLOCK * cin) {
+            let n = blk.len() / cin;
+            stage_pairs(xs.as_flattened_mut(), blk);
+            // Through memory: without the barrier LLVM forwards the stores above into one
+            // `vpermd` per broadcast (a shuffle-port instruction), where a broadcast from memory
+            // is a plain load.
+            let xb = core::hint::black_box(&xs);
+            let mut tiles = xb[..n].chunks_exact(P);
+            for t in tiles.by_ref() {
+                let q = self.tile_k::<NB, P, KP>(&wb, t, b0);
+                self.emit::<NB, P>(&q, b0, p0, out);
+                p0 += P;
+            }
+            for t in tiles.remainder().chunks_exact(1) {
+                let q = self.tile_k::<NB, 1, KP>(&wb, t, b0);
+                self.emit::<NB, 1>(&q, b0, p0, out);
+                p0 += 1;
+            }
         }
     }
 
-    /// The requantised outputs of `P` pixels (`tile`: their `P · 2·KP` input bytes).
+    /// The requantised outputs of `P` pixels (`xs`: their staged pairs).
     #[inline(always)]
     fn tile_k<const NB: usize, const P: usize, const KP: usize>(
         &self,
         wb: &[[m256i; NB]; KP],
-        tile: &[i8],
+        xs: &[[i32; KP]],
         b0: usize,
     ) -> [[m256i; NB]; P] {
-        // The tile's bytes sign-extended are its pairs: pixel p's pair k is xs[p][k].
-        let mut xs = [[0i32; KP]; P];
-        {
-            let flat = xs.as_flattened_mut();
-            let (src16, rest) = tile.as_chunks::<16>();
-            let (dst, dst_rest) = flat.as_chunks_mut::<8>();
-            for (d, s) in dst.iter_mut().zip(src16) {
-                let d: &mut [i8; 32] = bytemuck::cast_mut(d);
-                store_unaligned_m256i(d, convert_to_i16_m256i_from_i8_m128i(m128i::from(*s)));
-            }
-            let (pairs, _) = rest.as_chunks::<2>();
-            for (d, v) in dst_rest.iter_mut().zip(pairs) {
-                *d = pair(i32::from(v[0]), i32::from(v[1]));
-            }
-        }
-        // Through memory: without the barrier LLVM forwards the stores above into one `vpermd`
-        // per broadcast (a shuffle-port instruction), where a broadcast from memory is a plain
-        // load. Bit-identical either way; 16→16 and 16→8 at Qvga measured 13.3 → 11.6 and
-        // 9.0 → 6.8 µs, the other pointwise layers unchanged.
-        let xs = core::hint::black_box(&xs);
         let mut acc = self.biases::<NB, P>(b0);
         for (k, wk) in wb.iter().enumerate() {
             for (a, x) in acc.iter_mut().zip(xs) {
