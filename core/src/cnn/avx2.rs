@@ -300,6 +300,26 @@ impl Out {
     }
 }
 
+impl Out {
+    /// Two vectors of requantised `i32` → 16 bytes `a0‥7 b0‥7`, as [`Self::pack4`].
+    #[inline(always)]
+    fn pack2<const N: bool>(&self, a: m256i, b: m256i) -> m128i {
+        let ab = pack_i32_to_i16_m256i(a, b);
+        let ab = if N {
+            ab
+        } else {
+            add_saturating_i16_m256i(ab, self.zp)
+        };
+        let x = pack_i16_to_i8_m256i(ab, ab);
+        let x = shuffle_av_i32_all_m256i(x, m256i::from([0i32, 4, 1, 5, 0, 4, 1, 5]));
+        let x = extract_m128i_m256i::<0>(x);
+        min_i8_m128i(
+            max_i8_m128i(x, extract_m128i_m256i::<0>(self.lo)),
+            extract_m128i_m256i::<0>(self.hi),
+        )
+    }
+}
+
 #[inline(always)]
 fn ld128(s: &[i8], at: usize) -> m128i {
     match s.get(at..at + 16).map(<&[i8; 16]>::try_from) {
@@ -900,6 +920,10 @@ impl<const R: bool> DwLayer<'_, R> {
             let n = pr.iter().map(|t| t.len() / 2).min().unwrap_or(0);
             let pr: [&[[i32; 8]]; 6] = core::array::from_fn(|t| &pr[t][..2 * n]);
             let orow = &mut out[oy * flat..(oy + 1) * flat];
+            if sets == 1 {
+                self.row_s2_halves(&pr, n, orow);
+                continue;
+            }
             // Two 16-lane chunks per pass (the chunk's weight set cycles through the `sets` of
             // a period): one pack and one 32-byte store. The whole pairs of chunks whose
             // 32 output bytes are all in the row walk the six pair rows and the output row in
@@ -941,6 +965,53 @@ impl<const R: bool> DwLayer<'_, R> {
                     out_q.pack4::<R>(q0, q1, q2, q3),
                 );
                 i += 2;
+            }
+        }
+    }
+
+    /// One stride-2 output row of `n` 16-lane chunks when a single weight set covers every
+    /// chunk (`c` dividing 16): one half of every chunk at a time, so the half's six weight
+    /// vectors and its requantisation stay in registers (12 loads per 16 outputs, where both
+    /// halves a pass load their weights too: 32).
+    #[inline(always)]
+    fn row_s2_halves(&self, pr: &[&[[i32; 8]]; 6], n: usize, orow: &mut [i8]) {
+        let flat = orow.len();
+        for h in 0..2 {
+            let wg: [m256i; 6] = core::array::from_fn(|t| self.wv[0][t / 2][t % 2][h]);
+            let rg = &self.rqs[0][h];
+            let one = |x: [&[i32; 8]; 6]| {
+                let mut a = rg.fb;
+                for (x, w) in x.iter().zip(&wg) {
+                    a = add_i32_m256i(a, mul_i16_horizontal_add_m256i(m256i::from(**x), *w));
+                }
+                rq::<R>(a, rg)
+            };
+            // Pairs of chunks whose 32 output bytes are in the row: the six pair rows and the
+            // output row walked in lockstep as fixed-size pieces.
+            let (o32, _) = orow.as_chunks_mut::<32>();
+            let whole = (n / 2).min(o32.len());
+            let p: [&[[[i32; 8]; 4]]; 6] =
+                pr.map(|t| t.as_chunks::<4>().0.get(..whole).unwrap_or(&[]));
+            let [p0, p1, p2, p3, p4, p5] = p;
+            let rows = p0.iter().zip(p1).zip(p2).zip(p3).zip(p4).zip(p5);
+            for (o, (((((a, b), c), d), e), f)) in o32.iter_mut().zip(rows) {
+                let x = [a, b, c, d, e, f];
+                let q0 = one(x.map(|t| &t[h]));
+                let q1 = one(x.map(|t| &t[2 + h]));
+                let v: [i8; 16] = self.out.pack2::<R>(q0, q1).into();
+                o[8 * h..8 * h + 8].copy_from_slice(&v[..8]);
+                o[16 + 8 * h..24 + 8 * h].copy_from_slice(&v[8..]);
+            }
+            // The rest, chunk by chunk, cut to the row.
+            for i in 2 * whole..n {
+                // `i < n`, every row's chunk count: the zero piece is never taken.
+                let x: [&[i32; 8]; 6] =
+                    core::array::from_fn(|t| pr[t].get(2 * i + h).unwrap_or(&[0; 8]));
+                let q = one(x);
+                let v: [i8; 16] = self.out.pack2::<R>(q, q).into();
+                let f0 = (16 * i + 8 * h).min(flat);
+                let m = (flat - f0).min(8);
+                orow[f0..f0 + m].copy_from_slice(&v[..m]);
             }
         }
     }
