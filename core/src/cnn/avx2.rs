@@ -441,17 +441,25 @@ fn pointwise_impl(
     for (j, r) in rqs[..nb].iter_mut().enumerate() {
         *r = rq_lanes(layer, &prep, |l| 8 * j + l);
     }
-    // wv[k·nb + j], lane l: (w[8j + l][2k], w[8j + l][2k + 1]), built channel by channel.
-    let mut lanes = [[0i32; 8]; MAX_PW_VECS];
-    for (co, row) in w.chunks_exact(cin).take(cout).enumerate() {
-        let (j, l) = (co / 8, co % 8);
-        for (k, pr) in row.chunks(2).enumerate() {
-            let b = pr.get(1).map_or(0, |&v| w8(v));
-            if let Some(d) = lanes.get_mut(k * nb + j) {
-                d[l] = pair(w8(pr[0]), b);
+    // wv[k·nb + j], lane l: (w[8j + l][2k], w[8j + l][2k + 1]), built channel by channel; only
+    // for the channel counts without a constant-size tile (those build their blocks' weights
+    // straight from the layer, `Pw::block_weights`).
+    let mut lanes;
+    let wv: &[[i32; 8]] = if const_tile(cin) {
+        &[]
+    } else {
+        lanes = [[0i32; 8]; MAX_PW_VECS];
+        for (co, row) in w.chunks_exact(cin).take(cout).enumerate() {
+            let (j, l) = (co / 8, co % 8);
+            for (k, pr) in row.chunks(2).enumerate() {
+                let b = pr.get(1).map_or(0, |&v| w8(v));
+                if let Some(d) = lanes.get_mut(k * nb + j) {
+                    d[l] = pair(w8(pr[0]), b);
+                }
             }
         }
-    }
+        &lanes[..kp * nb]
+    };
     let n = s.h * s.w;
     let out = &mut out[..n * cout];
     with_rq!(nar, R => {
@@ -462,13 +470,19 @@ fn pointwise_impl(
             kp,
             nb,
             cout,
-            wv: &lanes[..kp * nb],
+            w,
+            wv,
             rq: &rqs,
             out: Out::new(layer),
         }
         .run_all(out)
     });
     Some(Ok(os))
+}
+
+/// Whether [`Pw::run`] has a constant-size tile for `cin` input channels.
+fn const_tile(cin: usize) -> bool {
+    matches!(cin, 4 | 8 | 16 | 32 | 48 | 64)
 }
 
 /// A pointwise layer prepared for [`pointwise_impl`]; `N`: requantised narrow ([`rq`]).
@@ -481,7 +495,10 @@ struct Pw<'a, const N: bool> {
     kp: usize,
     nb: usize,
     cout: usize,
-    /// The weight vectors, `[i32; 8]` pairs (loaded as they are used).
+    /// The layer's weights, `[cout][cin]`.
+    w: &'a [u8],
+    /// For `cin` without a constant-size tile ([`const_tile`]), the weight vectors, `[i32; 8]`
+    /// pairs (loaded as they are used).
     wv: &'a [[i32; 8]],
     rq: &'a [RqV; MAX_VECS],
     out: Out,
@@ -512,6 +529,7 @@ impl<const N: bool> Pw<'_, N> {
     }
 
     /// Output blocks `b0 .. b0 + NB` of every pixel, `P` pixels per register tile; returns `NB`.
+    /// The channel counts of [`const_tile`] take `run_k`.
     fn run<const NB: usize, const P: usize>(&self, b0: usize, out: &mut [i8]) -> usize {
         // The network's channel counts get a tile whose pair count is a constant: every index
         // of the reduction is then fixed, with no bounds check or reloaded base in the loop.
@@ -529,14 +547,7 @@ impl<const N: bool> Pw<'_, N> {
 
     /// [`Self::run`] for `cin = 2·KP`.
     fn run_k<const NB: usize, const P: usize, const KP: usize>(&self, b0: usize, out: &mut [i8]) {
-        // The block's weights, contiguous: wb[k][j] = wv[k·nb + b0 + j].
-        let mut wb = [[zeroed_m256i(); NB]; KP];
-        for (k, wk) in wb.iter_mut().enumerate() {
-            let row = &self.wv[k * self.nb + b0..k * self.nb + b0 + NB];
-            for (d, v) in wk.iter_mut().zip(row) {
-                *d = m256i::from(*v);
-            }
-        }
+        let wb = self.block_weights::<NB, KP>(b0);
         let cin = 2 * KP;
         // Pixels are staged (sign-extended into pairs) a block at a time, ahead of the tiles
         // that read them: a tile's broadcasts then never wait on its own staging stores.
@@ -562,6 +573,25 @@ impl<const N: bool> Pw<'_, N> {
                 p0 += 1;
             }
         }
+    }
+
+    /// The weights of output blocks `b0 .. b0 + NB` (`cin = 2·KP`), contiguous: `wb[k][j]`, lane
+    /// `l` = `(w[co][2k], w[co][2k + 1])` for channel `co = 8(b0 + j) + l`.
+    #[inline(always)]
+    fn block_weights<const NB: usize, const KP: usize>(&self, b0: usize) -> [[m256i; NB]; KP] {
+        let mut t = [[[0i32; 8]; NB]; KP];
+        for j in 0..NB {
+            for l in 0..8 {
+                let co = 8 * (b0 + j) + l;
+                let Some(row) = self.w.get(co * 2 * KP..(co + 1) * 2 * KP) else {
+                    continue;
+                };
+                for (tk, p) in t.iter_mut().zip(row.as_chunks::<2>().0) {
+                    tk[j][l] = pair(w8(p[0]), w8(p[1]));
+                }
+            }
+        }
+        t.map(|r| r.map(m256i::from))
     }
 
     /// The requantised outputs of `P` pixels (`xs`: their staged pairs).
@@ -798,32 +828,42 @@ pub fn depthwise3x3(
     let mut wv = [[[[zeroed_m256i(); 2]; 2]; 3]; MAX_CHANNELS / 16];
     // Stride 1, wv1[g][h]: the weights of `dw16_rows2`, half h being lanes `half_lane(h, ·)`.
     let mut wv1 = [[[zeroed_m256i(); 7]; 2]; MAX_CHANNELS / 16];
-    let vec = |f: &dyn Fn(usize) -> i32| m256i::from(core::array::from_fn::<i32, 8, _>(f));
+    // Eight lanes' `(a, b)` weight pairs as one vector.
+    let pv = |a: &[i32; 8], b: &[i32; 8]| {
+        m256i::from(core::array::from_fn::<i32, 8, _>(|k| pair(a[k], b[k])))
+    };
+    let z = [0i32; 8];
     for g in 0..sets {
         for h in 0..2 {
-            let ch = |k: usize| {
+            // The half's channel per lane, and its nine taps t = 3·ky + kx.
+            let idx: [usize; 8] = core::array::from_fn(|k| {
                 let l = if st == 1 { half_lane(h, k) } else { 8 * h + k };
                 (16 * g + l) % c
-            };
-            rqs[g][h] = rq_lanes(layer, &prep, ch);
-            let tw = |k: usize, ky: usize, kx: usize| w8(w[(3 * ky + kx) * c + ch(k)]);
+            });
+            rqs[g][h] = rq_lanes(layer, &prep, |k| idx[k % 8]);
+            let mut t = [[0i32; 8]; 9];
+            for (tap, row) in t.iter_mut().enumerate() {
+                for (v, &ch) in row.iter_mut().zip(&idx) {
+                    *v = w8(w[tap * c + ch]);
+                }
+            }
             if st == 1 {
                 let d = &mut wv1[g][h];
                 for (ky, d) in d[..3].iter_mut().enumerate() {
-                    *d = vec(&|k| pair(tw(k, ky, 0), tw(k, ky, 1)));
+                    *d = pv(&t[3 * ky], &t[3 * ky + 1]);
                 }
                 // Tap (·, 2): a's kernel rows 1, 2 and b's 0, 1 on input rows 1, 2; a's row 0
                 // and b's row 2 on input rows 0, 3.
-                d[3] = vec(&|k| pair(tw(k, 1, 2), tw(k, 2, 2)));
-                d[4] = vec(&|k| pair(tw(k, 0, 2), tw(k, 1, 2)));
-                d[5] = vec(&|k| pair(tw(k, 0, 2), 0));
-                d[6] = vec(&|k| pair(0, tw(k, 2, 2)));
+                d[3] = pv(&t[5], &t[8]);
+                d[4] = pv(&t[2], &t[5]);
+                d[5] = pv(&t[2], &z);
+                d[6] = pv(&z, &t[8]);
             } else {
                 for (ky, d) in wv[g].iter_mut().enumerate() {
-                    d[0][h] = vec(&|k| pair(tw(k, ky, 0), tw(k, ky, 1)));
+                    d[0][h] = pv(&t[3 * ky], &t[3 * ky + 1]);
                     // Lane f + c holds (x0, x1)[f + c]: tap (ky, 2) is its x0 (the next even
                     // pixel).
-                    d[1][h] = vec(&|k| pair(tw(k, ky, 2), 0));
+                    d[1][h] = pv(&t[3 * ky + 2], &z);
                 }
             }
         }
