@@ -1086,6 +1086,19 @@ impl<const R: bool> DwLayer<'_, R> {
             // The second row is computed past the last output row too (from the zero-point pad
             // below the tensor), and not stored.
             let rb = rb.get_mut(..flat).unwrap_or(&mut []);
+            if rb.len() == flat {
+                let rows: [&[i16]; 4] = core::array::from_fn(|t| &hp[(oy + t) % 4][..]);
+                let done = match c {
+                    16 => self.pass_px::<16>(&rows, os.w, ra, rb),
+                    32 => self.pass_px::<32>(&rows, os.w, ra, rb),
+                    48 => self.pass_px::<48>(&rows, os.w, ra, rb),
+                    64 => self.pass_px::<64>(&rows, os.w, ra, rb),
+                    _ => false,
+                };
+                if done {
+                    continue;
+                }
+            }
             let (a16, _) = ra.as_chunks_mut::<16>();
             let mut g = 0;
             let mut i = 0;
@@ -1138,6 +1151,45 @@ impl<const R: bool> DwLayer<'_, R> {
                 i += 1;
             }
         }
+    }
+}
+
+impl<const R: bool> DwLayer<'_, R> {
+    /// One stride-1 pass (output rows a and b, both in the tensor) for `c = C`, a multiple of
+    /// 16, pixel by pixel: each pixel's `C / 16` chunks are one of each weight set, so every
+    /// weight and tap offset is a constant (`false` if the rows are shorter than the pass needs,
+    /// which the caller then runs generically).
+    #[inline(always)]
+    fn pass_px<const C: usize>(
+        &self,
+        rows: &[&[i16]; 4],
+        ow: usize,
+        ra: &mut [i8],
+        rb: &mut [i8],
+    ) -> bool {
+        let (wv, rqs, out_q) = (self.wv1, self.rqs, &self.out);
+        // Each staged row as padded pixels: output pixel x reads pixels x, x + 1, x + 2.
+        let px: [&[[i16; C]]; 4] = rows.map(|r| r.as_chunks::<C>().0.get(..ow + 2).unwrap_or(&[]));
+        let (a, _) = ra.as_chunks_mut::<C>();
+        let (b, _) = rb.as_chunks_mut::<C>();
+        if px.iter().any(|p| p.len() != ow + 2) || a.len() != ow || b.len() != ow {
+            return false;
+        }
+        for (x, (oa, ob)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
+            for g in 0..C / 16 {
+                // The zero piece is unreachable: 16·g + 16 ≤ C.
+                let piece = |r: usize, kx: usize| -> &[i16; 16] {
+                    px[r][x + kx][16 * g..16 * g + 16]
+                        .try_into()
+                        .unwrap_or(&[0; 16])
+                };
+                let xs: [&[i16; 16]; 12] = core::array::from_fn(|t| piece(t / 3, t % 3));
+                let t: [i8; 32] = dw16_rows2::<R>(&xs, &wv[g], &rqs[g], out_q).into();
+                oa[16 * g..16 * g + 16].copy_from_slice(&t[..16]);
+                ob[16 * g..16 * g + 16].copy_from_slice(&t[16..]);
+            }
+        }
+        true
     }
 }
 
