@@ -38,8 +38,7 @@
 //! Stack per call (host only; this module is not compiled for the Cortex-M7): the depthwise
 //! staging is sized to the row in three classes, at most ≈ 97 KiB for Kitti-width rows
 //! (stride 1: four 8 KiB-lane `i16` rows; stride 2: three `i32` pair rows);
-//! the 3×3 head ≈ 58 KiB (three `i16` rows), the stem ≈ 10 KiB, pointwise ≈ 13 KiB. No buffer
-//! lives across calls.
+//! the 3×3 head ≈ 35 KiB, the stem ≈ 10 KiB, pointwise ≈ 13 KiB. No buffer lives across calls.
 
 use safe_arch::*;
 
@@ -1247,9 +1246,8 @@ fn dw16_rows2<const R: bool>(
     out.pack_halves::<R>(q[0], q[1], q[2], q[3])
 }
 
-/// Stages one input row for the stride-1 depthwise and the 3×3 head: `a` (`(w + 2)·c` lanes) =
-/// the row sign-extended to `i16`, padded by one pixel of zero point each side (`None`: all zero
-/// point).
+/// Stages one input row for the stride-1 depthwise: `a` (`(w + 2)·c` lanes) = the row
+/// sign-extended to `i16`, padded by one pixel of zero point each side (`None`: all zero point).
 fn stage16(a: &mut [i16], line: Option<&[i8]>, c: usize, zp: i8) {
     let z = i16::from(zp);
     let Some(line) = line else {
@@ -1460,6 +1458,19 @@ fn pairs_s2_window<const C: usize>(dst: &mut [[i32; 8]], line: Option<&[i8]>, w:
         put(d, edge(k));
         k += 1;
     }
+}
+
+/// Stages one input row (`None`: outside the tensor, all zero point) at stride 1 for
+/// [`depthwise3x3`] and [`conv3x3`]: `a` = the row padded by one pixel of `zp` on each side.
+/// Bytes past the row keep `zp` (set at creation).
+fn stage(a: &mut [i8], line: Option<&[i8]>, w: usize, c: usize, zp: i8) {
+    let Some(line) = line else {
+        a[..(w + 2) * c].fill(zp);
+        return;
+    };
+    a[..c].fill(zp);
+    a[c..(w + 1) * c].copy_from_slice(line);
+    a[(w + 1) * c..(w + 2) * c].fill(zp);
 }
 
 // ------------------------------------------------------------------------------------------
@@ -1942,18 +1953,16 @@ impl<const R: bool> Head<'_, R> {
         } else {
             NC
         };
-        // Stride 1: three padded rows in the ring, sign-extended once each (every byte is read
-        // by three output pixels); past the row the zero point (set here, never written).
-        let mut rows = [[i16::from(zp8); MAX_ROW_BYTES + SLACK]; 3];
+        // Stride 1: three padded rows in the ring (no even/odd split, so no second buffer).
+        let mut rows = [[zp8; MAX_ROW_BYTES + SLACK]; 3];
         let mut tag = [isize::MIN; 3];
         let row = s.w * cin;
-        let padded = (s.w + 2) * cin;
         for oy in 0..os.h {
             ring_update(oy, 1, s.h, &mut tag, |r, iy| {
                 let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + row]);
-                stage16(&mut rows[r][..padded], line, cin, zp8);
+                stage(&mut rows[r], line, s.w, cin, zp8);
             });
-            let rs: [&[i16]; 3] = core::array::from_fn(|ky| &rows[(oy + ky) % 3][..]);
+            let rs: [&[i8]; 3] = core::array::from_fn(|ky| &rows[(oy + ky) % 3][..]);
             let orow = &mut out[oy * os.w * cout..(oy + 1) * os.w * cout];
             for (co, (wc, rc)) in self.wv.iter().zip(self.rqs).take(cout).enumerate() {
                 let wc: [&[m256i]; 3] = core::array::from_fn(|ky| &wc[ky][..NC]);
@@ -1968,7 +1977,7 @@ impl<const R: bool> Head<'_, R> {
                             // One checked window per row; the chunks are fixed offsets in it.
                             let (win, _) = r.get(at..at + 16 * nc).unwrap_or(&[]).as_chunks::<16>();
                             for (x, &wv) in win.iter().zip(wk) {
-                                let x = m256i::from(*x);
+                                let x = convert_to_i16_m256i_from_i8_m128i(m128i::from(*x));
                                 *acc = add_i32_m256i(*acc, mul_i16_horizontal_add_m256i(x, wv));
                             }
                         }
