@@ -264,6 +264,27 @@ impl Out {
     /// `i32` clamp.
     #[inline(always)]
     fn pack4<const N: bool>(&self, a: m256i, b: m256i, c: m256i, d: m256i) -> m256i {
+        self.pack_in::<N>(a, b, c, d, [0, 4, 1, 5, 2, 6, 3, 7])
+    }
+
+    /// The halves ([`half_lane`]) of two 16-lane chunks a and b, requantised `i32` → 32 bytes
+    /// `a0‥15 b0‥15`, as [`Self::pack4`]. Per 128-bit half, the halves' low (high) four lanes
+    /// are chunk lanes 0‥7 (8‥15).
+    #[inline(always)]
+    fn pack_halves<const N: bool>(&self, a0: m256i, a1: m256i, b0: m256i, b1: m256i) -> m256i {
+        self.pack_in::<N>(a0, a1, b0, b1, [0, 1, 4, 5, 2, 3, 6, 7])
+    }
+
+    /// [`Self::pack4`]'s packs and clamp, the packed dwords put in the order `perm`.
+    #[inline(always)]
+    fn pack_in<const N: bool>(
+        &self,
+        a: m256i,
+        b: m256i,
+        c: m256i,
+        d: m256i,
+        perm: [i32; 8],
+    ) -> m256i {
         let (ab, cd) = (pack_i32_to_i16_m256i(a, b), pack_i32_to_i16_m256i(c, d));
         let (ab, cd) = if N {
             (ab, cd)
@@ -274,33 +295,10 @@ impl Out {
             )
         };
         let x = pack_i16_to_i8_m256i(ab, cd);
-        let x = shuffle_av_i32_all_m256i(x, m256i::from([0i32, 4, 1, 5, 2, 6, 3, 7]));
+        let x = shuffle_av_i32_all_m256i(x, m256i::from(perm));
         min_i8_m256i(max_i8_m256i(x, self.lo), self.hi)
     }
-}
 
-impl Out {
-    /// The halves ([`half_lane`]) of two 16-lane chunks a and b, requantised `i32` → 32 bytes
-    /// `a0‥15 b0‥15`, as [`Self::pack4`].
-    #[inline(always)]
-    fn pack_halves<const N: bool>(&self, a0: m256i, a1: m256i, b0: m256i, b1: m256i) -> m256i {
-        // Per 128-bit half, the halves' low (high) four lanes are chunk lanes 0‥7 (8‥15).
-        let (a, b) = (pack_i32_to_i16_m256i(a0, a1), pack_i32_to_i16_m256i(b0, b1));
-        let (a, b) = if N {
-            (a, b)
-        } else {
-            (
-                add_saturating_i16_m256i(a, self.zp),
-                add_saturating_i16_m256i(b, self.zp),
-            )
-        };
-        let x = pack_i16_to_i8_m256i(a, b);
-        let x = shuffle_av_i32_all_m256i(x, m256i::from([0i32, 1, 4, 5, 2, 3, 6, 7]));
-        min_i8_m256i(max_i8_m256i(x, self.lo), self.hi)
-    }
-}
-
-impl Out {
     /// Two vectors of requantised `i32` → 16 bytes `a0‥7 b0‥7`, as [`Self::pack4`].
     #[inline(always)]
     fn pack2<const N: bool>(&self, a: m256i, b: m256i) -> m128i {
@@ -972,13 +970,8 @@ impl<const R: bool> DwLayer<'_, R> {
             let mut g = 0;
             let (orow32, _) = orow.as_chunks_mut::<32>();
             let whole = (n / 2).min(orow32.len());
-            let p: [&[[[i32; 8]; 4]]; 6] =
-                pr.map(|t| t.as_chunks::<4>().0.get(..whole).unwrap_or(&[]));
-            let [p0, p1, p2, p3, p4, p5] = p;
-            let rows = p0.iter().zip(p1).zip(p2).zip(p3).zip(p4).zip(p5);
             let mut done = 0;
-            for (o, (((((a, b), c), d), e), f)) in orow32.iter_mut().zip(rows) {
-                let x = [a, b, c, d, e, f];
+            for (o, x) in orow32.iter_mut().zip(pair_pieces(&pr, whole)) {
                 let g1 = next(g);
                 let (q0, q1) = dw_pair::<R, 4>(&x, 0, &wv[g & 3], &rqs[g & 3]);
                 let (q2, q3) = dw_pair::<R, 4>(&x, 2, &wv[g1 & 3], &rqs[g1 & 3]);
@@ -1030,12 +1023,7 @@ impl<const R: bool> DwLayer<'_, R> {
             // output row walked in lockstep as fixed-size pieces.
             let (o32, _) = orow.as_chunks_mut::<32>();
             let whole = (n / 2).min(o32.len());
-            let p: [&[[[i32; 8]; 4]]; 6] =
-                pr.map(|t| t.as_chunks::<4>().0.get(..whole).unwrap_or(&[]));
-            let [p0, p1, p2, p3, p4, p5] = p;
-            let rows = p0.iter().zip(p1).zip(p2).zip(p3).zip(p4).zip(p5);
-            for (o, (((((a, b), c), d), e), f)) in o32.iter_mut().zip(rows) {
-                let x = [a, b, c, d, e, f];
+            for (o, x) in o32.iter_mut().zip(pair_pieces(pr, whole)) {
                 let q0 = one(x.map(|t| &t[h]));
                 let q1 = one(x.map(|t| &t[2 + h]));
                 let v: [i8; 16] = self.out.pack2::<R>(q0, q1).into();
@@ -1270,6 +1258,23 @@ fn stage16(a: &mut [i16], line: Option<&[i8]>, c: usize, zp: i8) {
     for (d, &s) in dr.iter_mut().zip(sr) {
         *d = i16::from(s);
     }
+}
+
+/// The six pair rows of a stride-2 output row, `whole` pairs of 16-lane chunks each, walked in
+/// lockstep as fixed-size pieces (so the loops over them have no index to check).
+#[inline(always)]
+fn pair_pieces<'a>(
+    pr: &[&'a [[i32; 8]]; 6],
+    whole: usize,
+) -> impl Iterator<Item = [&'a [[i32; 8]; 4]; 6]> + 'a {
+    let [p0, p1, p2, p3, p4, p5] = pr.map(|t| t.as_chunks::<4>().0.get(..whole).unwrap_or(&[]));
+    p0.iter()
+        .zip(p1)
+        .zip(p2)
+        .zip(p3)
+        .zip(p4)
+        .zip(p5)
+        .map(|(((((a, b), c), d), e), f)| [a, b, c, d, e, f])
 }
 
 /// One 16-lane chunk `i` of a depthwise output row: per kernel row, the pair (kx 0, 1) and the
