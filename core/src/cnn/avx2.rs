@@ -299,22 +299,11 @@ impl Out {
         min_i8_m256i(max_i8_m256i(x, self.lo), self.hi)
     }
 
-    /// Two vectors of requantised `i32` → 16 bytes `a0‥7 b0‥7`, as [`Self::pack4`].
+    /// Two vectors of requantised `i32` → 16 bytes `a0‥7 b0‥7`: the first half of
+    /// [`Self::pack4`] of `a, b, a, b`.
     #[inline(always)]
     fn pack2<const N: bool>(&self, a: m256i, b: m256i) -> m128i {
-        let ab = pack_i32_to_i16_m256i(a, b);
-        let ab = if N {
-            ab
-        } else {
-            add_saturating_i16_m256i(ab, self.zp)
-        };
-        let x = pack_i16_to_i8_m256i(ab, ab);
-        let x = shuffle_av_i32_all_m256i(x, m256i::from([0i32, 4, 1, 5, 0, 4, 1, 5]));
-        let x = extract_m128i_m256i::<0>(x);
-        min_i8_m128i(
-            max_i8_m128i(x, extract_m128i_m256i::<0>(self.lo)),
-            extract_m128i_m256i::<0>(self.hi),
-        )
+        extract_m128i_m256i::<0>(self.pack4::<N>(a, b, a, b))
     }
 }
 
@@ -875,7 +864,6 @@ pub fn depthwise3x3(
             wv: &wv,
             wv1: &wv1,
             rqs: &rqs,
-
             out: Out::new(layer),
         }
         .run_sized(src, s, os, out)
@@ -1062,13 +1050,6 @@ impl<const R: bool> DwLayer<'_, R> {
                 let line = iy.map(|iy| &src[iy * row..(iy + 1) * row]);
                 stage16(&mut hp[r][..padded], line, c, zp8);
             });
-            // Per input row r (oy − 1 + r) the row at lanes 0, c and 2c (taps kx 0, 1, 2), as
-            // 16-lane pieces cut to one length.
-            let pr: [&[[i16; 16]]; 12] = core::array::from_fn(|t| {
-                let rr = &hp[(oy + t / 3) % 4];
-                rr[(t % 3) * c..].as_chunks::<16>().0
-            });
-            let n = pr.iter().map(|t| t.len()).min().unwrap_or(0).min(nch);
             let (ra, rb) = out[oy * flat..].split_at_mut(flat);
             // The second row is computed past the last output row too (from the zero-point pad
             // below the tensor), and not stored.
@@ -1086,6 +1067,13 @@ impl<const R: bool> DwLayer<'_, R> {
                     continue;
                 }
             }
+            // Per input row r (oy − 1 + r) the row at lanes 0, c and 2c (taps kx 0, 1, 2), as
+            // 16-lane pieces cut to one length.
+            let pr: [&[[i16; 16]]; 12] = core::array::from_fn(|t| {
+                let rr = &hp[(oy + t / 3) % 4];
+                rr[(t % 3) * c..].as_chunks::<16>().0
+            });
+            let n = pr.iter().map(|t| t.len()).min().unwrap_or(0).min(nch);
             let (a16, _) = ra.as_chunks_mut::<16>();
             let mut g = 0;
             let mut i = 0;
@@ -1139,9 +1127,7 @@ impl<const R: bool> DwLayer<'_, R> {
             }
         }
     }
-}
 
-impl<const R: bool> DwLayer<'_, R> {
     /// One stride-1 pass (output rows a and b, both in the tensor) for `c = C`, a multiple of
     /// 16, pixel by pixel: each pixel's `C / 16` chunks are one of each weight set, so every
     /// weight and tap offset is a constant (`false` if the rows are shorter than the pass needs,
