@@ -21,7 +21,8 @@
 //!   onto a skip input is run with the add applied to each packed 32-byte piece before it is
 //!   stored (over the skip input), so the projection is never written nor re-read;
 //! - **residual add**: a lane holds an output, its pair the two input bytes, against the pair of
-//!   the add's integer factors (one `vpmaddwd` per eight sums, then one rounding shift);
+//!   the add's integer factors (one `vpmaddwd` per eight sums, one add of the zero points and
+//!   the rounding term, one shift);
 //! - **stem** (the one-channel `u8` image, four output channels): a lane holds an output pixel,
 //!   its pair two taps; the four channel vectors are transposed into `h × w × 4` bytes.
 //!
@@ -29,9 +30,11 @@
 //! Requantisation is [`super::quant::requantize`] for multipliers `M < 1/4` (`s ≥ 32`, every
 //! channel of a quantised network: see `super::wide::rq_hi`) on eight lanes at a time, in one of
 //! two forms chosen per layer: where every channel's multiplier has a [`Narrow`] form for its
-//! accumulator bound (the exporter's multipliers, [`Multiplier::for_bound`]), five instructions
-//! with a 32-bit product (`vpmulld`, the sign's −1, one add with the output zero point folded
-//! in, `vpsravd`); otherwise ten, from the 64-bit products of the Q31 mantissa. A layer
+//! accumulator bound (the exporter's multipliers, [`Multiplier::for_bound`]), three instructions
+//! with a 32-bit product of the bare sum of products (`vpmulld`; one add of `fb·mant`, the
+//! rounding term and the output zero point, folded into one constant; `vpsravd`), so the bias is
+//! never added; otherwise the bias, then seven from the signed 64-bit products of the Q31
+//! mantissa (`vpmuldq` twice, the high words blended, the rounding add and shift). A layer
 //! with a larger multiplier, a channel count these kernels do not cover, or rows wider than the
 //! stack buffers goes to [`super::wide`] (each kernel returns `None` then).
 //!
@@ -60,10 +63,11 @@ const MAX_VECS: usize = MAX_CHANNELS / 8;
 const MAX_PW_VECS: usize = MAX_CHANNELS / 2 * MAX_VECS;
 
 /// Eight-lane requantisation parameters: folded bias, Q31 mantissa, the mantissa of the
-/// neighbouring lane (for the odd lanes' `vpmuludq`), and the rounding as one shift:
-/// `((k >> sh) + 1) >> 1 = (k + 2^sh) >> (sh + 1)` with `sh = s − 32`. For a narrow layer
-/// ([`Narrow`]): the narrow mantissa, `rnd = 2^(k−1) + z·2^k` (the output zero point folded in)
-/// and `sh1 = k`; `mant_sw` unused.
+/// neighbouring lane (for the odd lanes' `vpmuldq`), and the rounding as one add and shift of
+/// the product's high word: `rnd = 2^sh`, `sh1 = sh + 1` with `sh = s − 32`. For a narrow layer
+/// ([`Narrow`]): `fb` zero (a kernel starts its sums at [`Self::start`]), the narrow mantissa,
+/// `rnd = fb·mant + 2^(k−1) + z·2^k` (wrapping: the folded bias and the output zero point in the
+/// rounding term, [`Narrow::requantize_plus`]) and `sh1 = k`; `mant_sw` unused.
 #[derive(Clone, Copy)]
 struct RqV {
     fb: m256i,
@@ -74,6 +78,17 @@ struct RqV {
 }
 
 impl RqV {
+    /// Where a kernel starts its sums of products: the folded bias, or, narrow (`N`), zero (the
+    /// bias rides in the rounding term). A constant zero, so the compiler drops the add.
+    #[inline(always)]
+    fn start<const N: bool>(&self) -> m256i {
+        if N {
+            zeroed_m256i()
+        } else {
+            self.fb
+        }
+    }
+
     fn zero() -> Self {
         Self {
             fb: zeroed_m256i(),
@@ -178,13 +193,13 @@ fn rq_lanes(layer: &Layer<'_>, prep: &Prep, ch: impl Fn(usize) -> usize) -> RqV 
     let mut rnd = [0i32; 8];
     for l in 0..8 {
         let c = ch(l) % MAX_CHANNELS;
-        b[l] = prep.fb[c];
         if let Some(nv) = &prep.nar {
             let n = nv[c];
             m[l] = n.mant;
             s[l] = n.k as i32;
-            rnd[l] = (1i32 << (n.k - 1)) + (z << n.k);
+            rnd[l] = prep.fb[c].wrapping_mul(n.mant).wrapping_add(n.rounding(z));
         } else {
+            b[l] = prep.fb[c];
             let (_, mc) = layer.channels.get(c);
             let (_, mn) = layer.channels.get(ch(l ^ 1));
             m[l] = mc.mantissa;
@@ -216,29 +231,24 @@ macro_rules! with_rq {
     };
 }
 
-/// Eight lanes requantised (`acc` already holds the folded bias): `N`, a narrow layer, by
-/// [`Narrow::requantize_plus`] (the output zero point added); otherwise
-/// `super::wide::rq_hi` (the zero point added by [`Out::pack4`]).
+/// Eight lanes requantised (`acc` summed from [`RqV::start`]): `N`, a narrow layer, by
+/// [`Narrow::requantize_plus`] with the bias and the output zero point in the rounding term;
+/// otherwise `super::wide::rq_hi` on the signed products (the zero point added by
+/// [`Out::pack4`]).
 #[inline(always)]
 fn rq<const N: bool>(acc: m256i, r: &RqV) -> m256i {
     if N {
-        // |acc·mant| < 2³¹ (the narrow bound): the low word of the product is exact.
+        // |(acc + fb)·mant + rnd| < 2³¹ (the narrow bound): the low words, wrapping, are exact.
         let p = mul_i32_keep_low_m256i(acc, r.mant);
-        let p = add_i32_m256i(p, shr_imm_i32_m256i::<31>(acc));
         return shr_each_i32_m256i(add_i32_m256i(p, r.rnd), r.sh1);
     }
-    let ax = abs_i32_m256i(acc);
-    let pe = mul_u64_low_bits_m256i(ax, r.mant);
-    let po = mul_u64_low_bits_m256i(shr_imm_u64_m256i::<32>(ax), r.mant_sw);
+    // Signed 64-bit products of the even lanes, then of the odd ones moved down; their high
+    // words (`|h| < 2³⁰`) side by side.
+    let pe = mul_i64_low_bits_m256i(acc, r.mant);
+    let po = mul_i64_low_bits_m256i(shr_imm_u64_m256i::<32>(acc), r.mant_sw);
     let hi = blend_imm_i32_m256i::<0b1010_1010>(shr_imm_u64_m256i::<32>(pe), po);
-    // `sh ≤ 29`; the mask tells LLVM so, which drops the out-of-range select it would add.
-    // `hi < 2³⁰` and `2^sh ≤ 2²⁹`: no overflow. `sh + 1 ≤ 30`; the mask tells LLVM so, which
-    // drops the out-of-range select it would otherwise add around `vpsrlvd`.
-    let q = shr_each_u32_m256i(
-        add_i32_m256i(hi, r.rnd),
-        bitand_m256i(r.sh1, set_splat_i32_m256i(31)),
-    );
-    sign_apply_i32_m256i(q, acc)
+    // `rnd ≤ 2²⁹`: no overflow; `sh1 ≤ 30`.
+    shr_each_i32_m256i(add_i32_m256i(hi, r.rnd), r.sh1)
 }
 
 /// Output zero point and clamp, splatted.
@@ -677,7 +687,7 @@ impl<const N: bool> Pw<'_, N> {
         let mut acc = [[zeroed_m256i(); NB]; P];
         for a in acc.iter_mut() {
             for (j, v) in a.iter_mut().enumerate() {
-                *v = self.rq[b0 + j].fb;
+                *v = self.rq[b0 + j].start::<N>();
             }
         }
         acc
@@ -1001,7 +1011,7 @@ impl<const R: bool> DwLayer<'_, R> {
             let wg: [m256i; 6] = core::array::from_fn(|t| self.wv[0][t / 2][t % 2][h]);
             let rg = &self.rqs[0][h];
             let one = |x: [&[i32; 8]; 6]| {
-                let mut a = rg.fb;
+                let mut a = rg.start::<R>();
                 for (x, w) in x.iter().zip(&wg) {
                     a = add_i32_m256i(a, mul_i16_horizontal_add_m256i(m256i::from(**x), *w));
                 }
@@ -1206,12 +1216,13 @@ fn dw16_rows2<const R: bool>(
         let cn = un(w[0], w[3]);
         let k = &wg[h];
         let md = mul_i16_horizontal_add_m256i;
+        let a0 = rg[h].start::<R>();
         let a = add_i32_m256i(
-            add_i32_m256i(add_i32_m256i(rg[h].fb, md(hz[0], k[0])), md(hz[1], k[1])),
+            add_i32_m256i(add_i32_m256i(a0, md(hz[0], k[0])), md(hz[1], k[1])),
             add_i32_m256i(add_i32_m256i(md(hz[2], k[2]), md(vt, k[3])), md(cn, k[5])),
         );
         let b = add_i32_m256i(
-            add_i32_m256i(add_i32_m256i(rg[h].fb, md(hz[1], k[0])), md(hz[2], k[1])),
+            add_i32_m256i(add_i32_m256i(a0, md(hz[1], k[0])), md(hz[2], k[1])),
             add_i32_m256i(add_i32_m256i(md(hz[3], k[2]), md(vt, k[4])), md(cn, k[6])),
         );
         q[h] = rq::<R>(a, &rg[h]);
@@ -1292,7 +1303,7 @@ fn dw_pair<const R: bool, const K: usize>(
     wg: &[[[m256i; 2]; 2]; 3],
     rg: &[RqV; 2],
 ) -> (m256i, m256i) {
-    let mut a = [rg[0].fb, rg[1].fb];
+    let mut a = [rg[0].start::<R>(), rg[1].start::<R>()];
     for (h, acc) in a.iter_mut().enumerate() {
         for ky in 0..3 {
             let x0 = m256i::from(x[2 * ky][at + h]);
@@ -1622,7 +1633,7 @@ fn stem_half<const R: bool>(
 ) -> m256i {
     let mut q = [zeroed_m256i(); 4];
     for (c, q) in q.iter_mut().enumerate() {
-        let mut a = rqs[c].fb;
+        let mut a = rqs[c].start::<R>();
         for k in 0..5 {
             a = add_i32_m256i(a, mul_i16_horizontal_add_m256i(px[k], wv[c][k]));
         }
@@ -1700,15 +1711,14 @@ fn stage_image(
 
 /// [`ops::AddQuant`] on eight lanes: the inputs' bytes interleaved and sign-extended are
 /// `(x, y)` pairs, so one `vpmaddwd` against `(a_k, b_k)` gives `x·a_k + y·b_k` exactly (at most
-/// `2²³` in magnitude), the zero points are one folded constant, and the sum is rounded once by
-/// its shift, half away from zero, as [`super::quant::shift_round`]. Every add is covered.
+/// `2²³` in magnitude), the zero points and the rounding term are one folded constant, and the
+/// sum is rounded once by its shift, half up, as [`super::quant::shift_round`]. Every add is
+/// covered.
 struct AddV {
     /// `(a_k, b_k)` as the `i16` pair of each lane.
     k: m256i,
-    /// `−(z_a·a_k + z_b·b_k)`.
-    c0: m256i,
-    /// `2^(shift − 1)` (0 for shift 0).
-    half: m256i,
+    /// `−(z_a·a_k + z_b·b_k) + 2^(shift − 1)` (no rounding term for shift 0).
+    c0_half: m256i,
     sh: m128i,
     out: Out,
 }
@@ -1719,8 +1729,9 @@ impl AddV {
         let s = q.shift.min(super::quant::MAX_ADD_SHIFT);
         Self {
             k: set_splat_i32_m256i(pair(ak, bk)),
-            c0: set_splat_i32_m256i(-(i32::from(q.a_zp) * ak + i32::from(q.b_zp) * bk)),
-            half: set_splat_i32_m256i((1 << s) >> 1),
+            c0_half: set_splat_i32_m256i(
+                ((1 << s) >> 1) - (i32::from(q.a_zp) * ak + i32::from(q.b_zp) * bk),
+            ),
             sh: m128i::from([i64::from(s), 0]),
             out: Out {
                 zp: set_splat_i16_m256i(i16::from(q.out.zero_point)),
@@ -1734,9 +1745,9 @@ impl AddV {
     #[inline(always)]
     fn sum8(&self, xy: m128i) -> m256i {
         let p = convert_to_i16_m256i_from_i8_m128i(xy);
-        let acc = add_i32_m256i(mul_i16_horizontal_add_m256i(p, self.k), self.c0);
-        let q = shr_all_u32_m256i(add_i32_m256i(abs_i32_m256i(acc), self.half), self.sh);
-        sign_apply_i32_m256i(q, acc)
+        // |acc| < 2²⁴ and the rounding term ≤ 2²⁹: no overflow.
+        let acc = add_i32_m256i(mul_i16_horizontal_add_m256i(p, self.k), self.c0_half);
+        shr_all_i32_m256i(acc, self.sh)
     }
 
     /// 32 outputs of `x[..32] + y[..32]`.
@@ -1973,7 +1984,7 @@ impl<const R: bool> Head<'_, R> {
                             }
                         }
                     }
-                    let q = rq::<R>(add_i32_m256i(hsum8(&accs), rc.fb), rc);
+                    let q = rq::<R>(add_i32_m256i(hsum8(&accs), rc.start::<R>()), rc);
                     let v: [i8; 32] = self.out.pack4::<R>(q, q, q, q).into();
                     let n = (os.w - ox0).min(8);
                     if cout == 1 {

@@ -22,8 +22,10 @@ use super::Error;
 
 /// First four bytes of every blob.
 pub const MAGIC: [u8; 4] = *b"IVQM";
-/// The format version this runtime reads.
-pub const VERSION: u16 = 2;
+/// The format version this runtime reads: 3, requantisation rounding half up (2 rounded half
+/// away from zero, 1 rounded the residual add three times; both are refused, so an old blob is
+/// never run under the wrong rule).
+pub const VERSION: u16 = 3;
 /// Bytes of the trailing checksum.
 pub const CHECKSUM_BYTES: usize = 8;
 /// Entries of the sigmoid table.

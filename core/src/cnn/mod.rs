@@ -9,7 +9,7 @@
 //!
 //! Arithmetic (see [`ops`] and [`quant`]): per-output-channel symmetric int8 weights, int8
 //! activations with zero points, `i32` accumulation, requantisation by a Q31 multiplier and shift
-//! with **one rounding, half away from zero**; fused ReLU/ReLU6 as clamps; the residual addition
+//! with **one rounding, half up** (ties toward +∞); fused ReLU/ReLU6 as clamps; the residual addition
 //! scales both inputs by integer factors and rounds their exact sum once, by a shift, by the
 //! same rule; the head is a 256-entry sigmoid table. No
 //! float is touched at inference, so the costmap is bit-identical on every target.

@@ -4,7 +4,7 @@
 //! the network input is the `u8` image itself (zero point 0, scale 1/255). A value `q` of a tensor
 //! with scale `s` and zero point `z` stands for the real `s · (q − z)`. Weights are per-output-
 //! channel symmetric int8 (zero point 0); a bias is `i32` at scale `s_in · s_w[c]`; accumulation is
-//! `i32`; the result goes back to int8 through [`quant::to_i8`] (one rounding, half away from zero),
+//! `i32`; the result goes back to int8 through [`quant::to_i8`] (one rounding, half up),
 //! with the fused activation (ReLU, ReLU6) as the clamp `[lo, hi]`.
 //!
 //! Every 3×3 operator pads by one pixel on each side with the input's zero point (a real 0),
@@ -328,7 +328,7 @@ pub fn pointwise(
 /// Quantisation of an elementwise addition `out = a + b` (the residual connection).
 ///
 /// Both inputs are rescaled to the output by integer factors over one power of two, summed
-/// exactly, and rounded once (half away from zero, [`quant::shift_round`]):
+/// exactly, and rounded once (half up, [`quant::shift_round`]):
 /// `out = clamp(shift_round((a − z_a)·a_k + (b − z_b)·b_k, shift) + z_out, lo, hi)`, with
 /// `a_k ≈ 2^shift · s_a / s_out` and `b_k ≈ 2^shift · s_b / s_out` (the exporter takes the largest
 /// `shift` that keeps both in `i16`, so the larger factor carries 15 significant bits). The sum

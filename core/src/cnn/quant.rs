@@ -2,15 +2,19 @@
 //!
 //! A real multiplier `M > 0` (for a convolution `M = s_in · s_w[c] / s_out`) is stored as a Q31
 //! mantissa `m ∈ [2³⁰, 2³¹)` and an exponent `shift ∈ [-31, 30]` with `M = m · 2^(shift − 31)`.
-//! [`requantize`] computes `round(x · M)` **with one rounding step, rounding half away from
-//! zero**, from the exact 64-bit product `x · m`:
+//! [`requantize`] computes `round(x · M)` **with one rounding step, rounding half up** (ties
+//! toward +∞), from the exact 64-bit product `x · m`:
 //!
-//! `requantize(x, m, shift) = sign(x·m) · ⌊(|x·m| + 2^(r−1)) / 2^r⌋` with `r = 31 − shift`.
+//! `requantize(x, m, shift) = ⌊(x·m + 2^(r−1)) / 2^r⌋` with `r = 31 − shift`.
 //!
-//! This differs from TFLite/gemmlowp (`SaturatingRoundingDoublingHighMul` followed by
-//! `RoundingDivideByPOT`, which rounds twice) by at most one unit on exact ties; the exporter and
-//! the runtime share this function, so the model and its runtime agree by construction. The
-//! result saturates to `i32`. Everything here is integer arithmetic: bit-identical on every target.
+//! This is the single rounding of CMSIS-NN and XNNPACK's `rndnu` requantisation. It differs from
+//! rounding half away from zero (model format 2) only on exact ties of negative products, and
+//! from TFLite/gemmlowp (`SaturatingRoundingDoublingHighMul` then `RoundingDivideByPOT`, two
+//! roundings) by at most one unit on ties. Rounding half up needs no sign: the kernels add one
+//! constant and shift (with the bias and the output zero point folded into that constant), two
+//! instructions fewer per output than the symmetric rule. The exporter and the runtime share
+//! this function, so the model and its runtime agree by construction. The result saturates to
+//! `i32`. Everything here is integer arithmetic: bit-identical on every target.
 
 /// Smallest accepted exponent of a multiplier (`M ≥ 2^-32`).
 pub const MIN_SHIFT: i8 = -31;
@@ -111,36 +115,25 @@ impl Multiplier {
     }
 }
 
-/// `round(x · m · 2^(shift − 31))`, half away from zero, saturated to `i32`.
+/// `round(x · m · 2^(shift − 31))`, half up, saturated to `i32`.
 ///
-/// Computed on the magnitude: with `k = ⌊|x·m| / 2^(r−1)⌋`, `⌊(|x·m| + 2^(r−1)) / 2^r⌋ =
-/// ⌊(k + 1) / 2⌋` (the remainder below `2^(r−1)` never carries), which needs no 64-bit
-/// addition; for `r − 1 ≥ 32` (multipliers below 2⁻¹, all of a quantised network's) `k` is a
-/// 32-bit shift of the product's high word. The `tests` check it equals the direct formula.
+/// With `s = r − 1 ≥ 32` (multipliers below 1/4, all of a quantised network's) only the
+/// product's high word `h = ⌊x·m / 2³²⌋` matters: `⌊(x·m + 2^s) / 2^(s+1)⌋ = ⌊(h + 2^(s−32)) /
+/// 2^(s−31)⌋` (the low word never carries past the shift), one 32-bit add and shift. The
+/// `tests` check it equals the direct formula.
 #[inline(always)]
 pub fn requantize(x: i32, m: Multiplier) -> i32 {
     let p = i64::from(x) * i64::from(m.mantissa);
-    let neg = p < 0;
-    let a = p.unsigned_abs();
     // s = r − 1 in [0, 61] for shift in [-31, 30].
     let s = (30 - i32::from(m.shift)) as u32;
-    let q = if s >= 32 {
-        // |p| < 2^62, so k < 2^30 and no saturation can occur.
-        let k = ((a >> 32) as u32) >> (s - 32);
-        let q = (k + 1) >> 1;
-        return if neg { -(q as i32) } else { q as i32 };
-    } else {
-        ((a >> s) + 1) >> 1
-    };
-    if neg {
-        if q >= 1 << 31 {
-            i32::MIN
-        } else {
-            -(q as i32)
-        }
-    } else {
-        q.min(i32::MAX as u64) as i32
+    if s >= 32 {
+        // |p| < 2^62: |h| < 2^30, and 2^(s−32) ≤ 2^29, so nothing overflows or saturates.
+        let h = (p >> 32) as i32;
+        return (h + (1 << (s - 32))) >> (s - 31);
     }
+    // |p| < 2^62 and 2^s ≤ 2^31: the sum fits `i64`.
+    let q = (p + (1i64 << s)) >> (s + 1);
+    q.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
 }
 
 /// Largest magnitude of a kernel's input value for an int8 tensor (its raw byte; the zero point
@@ -183,13 +176,19 @@ pub struct Narrow {
 
 impl Narrow {
     /// [`requantize`]`(x, m) + z` for `|x| ≤` the bound `m` was narrowed for and `|z| ≤ 128`:
-    /// `(x·mant − [x < 0] + 2^(k−1) + z·2^k) >> k`, all in `i32`. For a negative product the
-    /// `− 1` turns the floor of the shift into rounding half away from zero:
-    /// `⌊(−a − 1 + 2^(k−1)) / 2^k⌋ = −⌊(a + 2^(k−1)) / 2^k⌋`. (The AVX2 kernels' eight-lane form.)
+    /// `(x·mant + 2^(k−1) + z·2^k) >> k`, all in `i32` (the zero point, a multiple of `2^k`,
+    /// leaves the floor's remainder alone). A kernel that sums products onto a bias `b` may
+    /// fold `b·mant` into the constant too (wrapping: the true sum is within `i32`, so its value
+    /// mod 2³² is the sum). (The AVX2 kernels' eight-lane form.)
     #[inline(always)]
     pub fn requantize_plus(self, x: i32, z: i32) -> i32 {
-        let rnd = (1i32 << (self.k - 1)) + (z << self.k);
-        (x.wrapping_mul(self.mant) + (x >> 31) + rnd) >> self.k
+        x.wrapping_mul(self.mant).wrapping_add(self.rounding(z)) >> self.k
+    }
+
+    /// The constant [`Self::requantize_plus`] adds before its shift: `2^(k−1) + z·2^k`.
+    #[inline(always)]
+    pub fn rounding(self, z: i32) -> i32 {
+        (1i32 << (self.k - 1)).wrapping_add(z << self.k)
     }
 }
 
@@ -213,19 +212,15 @@ pub fn narrow(m: Multiplier, bound: u64) -> Option<Narrow> {
 /// Largest right shift of [`shift_round`] (the residual add's `shift`).
 pub const MAX_ADD_SHIFT: u8 = 30;
 
-/// `round(x / 2^s)`, half away from zero: [`requantize`] by the multiplier `2^-s` exactly
-/// (mantissa `2³⁰`, exponent `1 − s`), without the multiply. `s ≤` [`MAX_ADD_SHIFT`]; `|x| < 2³¹`
-/// minus `2^(s−1)` (the residual add's sums are below `2²⁴`), so nothing overflows.
+/// `round(x / 2^s)`, half up: [`requantize`] by the multiplier `2^-s` exactly (mantissa `2³⁰`,
+/// exponent `1 − s`), without the multiply: `⌊(x + 2^(s−1)) / 2^s⌋`, `x` itself for `s = 0`.
+/// `s ≤` [`MAX_ADD_SHIFT`]. Exact for every `x` (the sum is formed in `i64`; a kernel whose sums
+/// are bounded, as the residual add's below `2²⁴`, forms it in `i32`).
 #[inline(always)]
 pub fn shift_round(x: i32, s: u8) -> i32 {
     let s = u32::from(s.min(MAX_ADD_SHIFT));
-    let half = (1u32 << s) >> 1;
-    let q = (x.unsigned_abs().saturating_add(half) >> s) as i32;
-    if x < 0 {
-        q.wrapping_neg()
-    } else {
-        q
-    }
+    let half = (1i64 << s) >> 1;
+    ((i64::from(x) + half) >> s) as i32
 }
 
 /// Requantises an accumulator to an int8 activation: `clamp(requantize(acc) + zp, lo, hi)`.
@@ -245,15 +240,24 @@ mod tests {
     }
 
     #[test]
-    fn ties_round_away_from_zero() {
+    fn ties_round_up() {
         // M = 0.5 exactly: m = 2^30, shift = 0.
         let half = Multiplier::new(1 << 30, 0).unwrap();
         assert_eq!(requantize(1, half), 1);
-        assert_eq!(requantize(-1, half), -1);
+        assert_eq!(requantize(-1, half), 0);
         assert_eq!(requantize(3, half), 2);
-        assert_eq!(requantize(-3, half), -2);
+        assert_eq!(requantize(-3, half), -1);
         assert_eq!(requantize(2, half), 1);
+        assert_eq!(requantize(-2, half), -1);
         assert_eq!(requantize(0, half), 0);
+        // The same at a network's scale (M = 2^-20, the high-word path): ±2^19 are ties.
+        let small = Multiplier::new(1 << 30, -19).unwrap();
+        assert_eq!(requantize(1 << 19, small), 1);
+        assert_eq!(requantize(-(1 << 19), small), 0);
+        assert_eq!(requantize((1 << 19) - 1, small), 0);
+        assert_eq!(requantize(-(1 << 19) - 1, small), -1);
+        assert_eq!(requantize(3 << 19, small), 2);
+        assert_eq!(requantize(-(3 << 19), small), -1);
     }
 
     #[test]
@@ -280,11 +284,7 @@ mod tests {
         let p = i64::from(x) * i64::from(m.mantissa);
         let r = (31 - i32::from(m.shift)) as u32;
         let half = 1i64 << (r - 1);
-        let q = if p >= 0 {
-            (p + half) >> r
-        } else {
-            -((-p + half) >> r)
-        };
+        let q = (p + half) >> r;
         q.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
     }
 
@@ -371,8 +371,11 @@ mod tests {
             }
         }
         assert_eq!(shift_round(5, 1), 3);
-        assert_eq!(shift_round(-5, 1), -3);
+        assert_eq!(shift_round(-5, 1), -2);
+        assert_eq!(shift_round(-6, 1), -3);
         assert_eq!(shift_round(-7, 0), -7);
+        assert_eq!(shift_round(i32::MAX, MAX_ADD_SHIFT), 2);
+        assert_eq!(shift_round(i32::MIN, MAX_ADD_SHIFT), -2);
     }
 
     proptest! {
@@ -417,7 +420,9 @@ mod tests {
             let e = exact(x, q);
             let r = requantize(x, q);
             prop_assert!((f64::from(r) - e).abs() <= 0.5 + 1e-9, "x={x} m={m} r={r} e={e}");
-            prop_assert_eq!(requantize(-x, q), -r);
+            // Mirrored, the same but on a tie (which rounds up either way).
+            let n = requantize(-x, q);
+            prop_assert!(n == -r || n == 1 - r, "x={x} m={m} r={r} -x: {n}");
         }
     }
 }

@@ -405,7 +405,7 @@ fn conv_reference_matches_hand_computation() {
     };
     let mut out = [0i8; 9];
     ops::conv3x3(&px, 3, Shape::new(3, 3, 1), &mut out, 1, &layer).unwrap();
-    // Centre: sum 45 → 22.5 → 23 (half away from zero) − 10 = 13. Corner (0,0): 1+2+4+5 = 12 → 6 − 10.
+    // Centre: sum 45 → 22.5 → 23 (half up) − 10 = 13. Corner (0,0): 1+2+4+5 = 12 → 6 − 10.
     assert_eq!(out[4], 13);
     assert_eq!(out[0], -4);
     // Stride 2 on a 3×3 input gives 2×2, top-left equal to stride 1's.
@@ -421,9 +421,9 @@ fn conv_reference_matches_hand_computation() {
 
 /// Every pair of input bytes through every add kernel, at shifts where exact ties are common
 /// (factors ±1, ±3 at shift 1, …), against the definition evaluated on `i64`: one rounding, half
-/// away from zero, then the zero point and the clamp.
+/// up, then the zero point and the clamp.
 #[test]
-fn add_kernels_round_ties_away_from_zero() {
+fn add_kernels_round_ties_up() {
     // (a_k, b_k, shift) and [a_zp, b_zp, zp, lo, hi].
     let cases: [((i16, i16, u8), [i8; 5]); 7] = [
         ((1, 1, 1), [0, 0, 0, -128, 127]),
@@ -456,8 +456,7 @@ fn add_kernels_round_ties_away_from_zero() {
                 let acc = (i64::from(x) - i64::from(a_zp)) * i64::from(a_k)
                     + (i64::from(y) - i64::from(b_zp)) * i64::from(b_k);
                 let half = (1i64 << shift) >> 1;
-                let r = (acc.abs() + half) >> shift;
-                let r = if acc < 0 { -r } else { r };
+                let r = (acc + half) >> shift;
                 (r + i64::from(zp)).clamp(i64::from(lo), i64::from(hi)) as i8
             })
             .collect();
@@ -1282,9 +1281,12 @@ fn format_errors_are_clear() {
     assert_eq!(Model::parse(&[]).unwrap_err(), Error::BadMagic);
 
     let mut b = good.clone();
-    b[4] = 3;
-    assert_eq!(Model::parse(&b).unwrap_err(), Error::UnsupportedVersion(3));
-    // Version 1 blobs (three-rounding residual adds) are refused, not misread.
+    b[4] = 4;
+    assert_eq!(Model::parse(&b).unwrap_err(), Error::UnsupportedVersion(4));
+    // Version 2 blobs (rounding half away from zero) and version 1 (three-rounding residual
+    // adds) are refused, not misread.
+    b[4] = 2;
+    assert_eq!(Model::parse(&b).unwrap_err(), Error::UnsupportedVersion(2));
     b[4] = 1;
     assert_eq!(Model::parse(&b).unwrap_err(), Error::UnsupportedVersion(1));
 
@@ -1442,7 +1444,7 @@ fn golden_bytes() {
     let blob = encode(4, 300, &[OpSpec::Conv(conv), OpSpec::Sigmoid(1, table)]);
     let mut expect: Vec<u8> = vec![
         b'I', b'V', b'Q', b'M', // magic
-        0x02, // version 2
+        0x03, // version 3
         0x04, // height 4
         0xac, 0x02, // width 300 (varint)
         0x02, // two ops

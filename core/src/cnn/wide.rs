@@ -14,9 +14,10 @@
 //!   each weight load, and each pixel's byte is broadcast: `P × NB` vector accumulators stay in
 //!   registers for the whole reduction over input channels.
 //! - **Requantisation over a row of outputs.** `rq_hi` is the runtime's rounding rule
-//!   ([`super::quant::requantize`], one rounding, half away from zero) written without branches for the
+//!   ([`super::quant::requantize`], one rounding, half up) written without branches for the
 //!   multipliers of a quantised network (`r − 1 ≥ 32`, i.e. `M < 1/4`: the 64-bit product's high
-//!   word shifted once), so a row of per-channel multipliers vectorises (`vpmuludq`, `vpsrlvd`).
+//!   word, one add and one shift), so a row of per-channel multipliers vectorises (`vpmuldq`,
+//!   `vpsravd`).
 //!   Layers with a larger multiplier take `rq_any`, the general branchless form on 64-bit lanes.
 //!
 //! Stack buffers per call: at most [`MAX_WIDE_WEIGHTS`] `i16` (8 KiB) of transposed weights and
@@ -53,28 +54,17 @@ fn biased(x: i8) -> i32 {
 /// mantissa. No saturation can occur (`|result| < 2³⁰`).
 #[inline(always)]
 pub(crate) fn rq_hi(x: i32, mant: u32, sh: u32) -> i32 {
-    let p = u64::from(x.unsigned_abs()) * u64::from(mant);
-    let k = ((p >> 32) as u32) >> (sh & 31);
-    let q = ((k + 1) >> 1) as i32;
-    if x < 0 {
-        -q
-    } else {
-        q
-    }
+    rq_hi_s(x, mant as i32, 1 << (sh & 31), (sh & 31) + 1)
 }
 
-/// [`rq_hi`] on the signed product, with `rnd = 2^sh` and `sh1 = sh + 1` (a caller may add
-/// `z·2^sh1` to `rnd` to have the zero point `z` added after the shift, while `|rnd| < 2²⁹`;
-/// see `fast::MAX_ZFOLD_SHIFT`): the high word of
-/// `x·m − [x < 0]` is, for either sign, the one the rule rounds (for a negative `x` the −1
-/// turns the floor of the product into the half-away-from-zero rounding of its magnitude:
-/// `⌊(p − 1 + 2^(k−1)) / 2^k⌋ = −⌊(|p| + 2^(k−1)) / 2^k⌋`), then one add and one arithmetic
-/// shift. No absolute value and no sign to restore: fewer Cortex-M7 instructions (`smull`,
-/// a subtract with borrow) than [`rq_hi`] with its sign restored branch-free.
+/// [`rq_hi`] with its rounding term and shift given: `rnd = 2^sh` and `sh1 = sh + 1` (a caller
+/// may add `z·2^sh1` to `rnd` to have the zero point `z` added after the shift, while
+/// `|rnd| < 2²⁹`; see `fast::MAX_ZFOLD_SHIFT`): the high word of the signed product, one add
+/// and one arithmetic shift (`smull`, `add`, `asr` on the Cortex-M7).
 #[inline(always)]
 pub(crate) fn rq_hi_s(x: i32, mant: i32, rnd: i32, sh1: u32) -> i32 {
     // Both factors signed (the mantissa is below 2³¹): one `smull`.
-    let p = i64::from(x) * i64::from(mant) - i64::from((x as u32) >> 31);
+    let p = i64::from(x) * i64::from(mant);
     // |p| < 2⁶², so the high word is below 2³⁰ in magnitude and adding `|rnd| < 2²⁹` cannot
     // overflow.
     (((p >> 32) as i32) + rnd) >> (sh1 & 31)
@@ -83,13 +73,10 @@ pub(crate) fn rq_hi_s(x: i32, mant: i32, rnd: i32, sh1: u32) -> i32 {
 /// [`super::quant::requantize`] for any valid multiplier, branchless: `s = 30 − shift ∈ [0, 61]`.
 #[inline(always)]
 pub(crate) fn rq_any(x: i32, mant: u32, s: u32) -> i32 {
-    let p = u64::from(x.unsigned_abs()) * u64::from(mant);
-    // |p| < 2^62, so the + 1 cannot overflow.
-    let q = ((p >> (s & 63)) + 1) >> 1;
-    let neg = x < 0;
-    let lim = if neg { 1u64 << 31 } else { (1u64 << 31) - 1 };
-    let q = q.min(lim) as i64;
-    (if neg { -q } else { q }) as i32
+    let p = i64::from(x) * i64::from(mant);
+    // |p| < 2^62 and 2^s ≤ 2^61, so the sum cannot overflow.
+    let q = (p + (1i64 << (s & 63))) >> ((s & 63) + 1);
+    q.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
 }
 
 /// `s = 30 − shift` of a multiplier (in `[0, 61]` for a checked one).
@@ -510,14 +497,8 @@ pub fn add(a: &[i8], b: &[i8], out: &mut [i8], q: &ops::AddQuant) -> Result<(), 
         return Err(KernelError);
     }
     let k = AddK::new(q);
-    if k.s > 0 {
-        for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
-            *o = k.one::<true>(x, y);
-        }
-    } else {
-        for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
-            *o = k.one::<false>(x, y);
-        }
+    for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+        *o = k.one(x, y);
     }
     Ok(())
 }
@@ -528,23 +509,17 @@ pub fn add_in_place(a: &mut [i8], b: &[i8], q: &ops::AddQuant) -> Result<(), Ker
         return Err(KernelError);
     }
     let k = AddK::new(q);
-    if k.s > 0 {
-        for (x, &y) in a.iter_mut().zip(b) {
-            *x = k.one::<true>(*x, y);
-        }
-    } else {
-        for (x, &y) in a.iter_mut().zip(b) {
-            *x = k.one::<false>(*x, y);
-        }
+    for (x, &y) in a.iter_mut().zip(b) {
+        *x = k.one(*x, y);
     }
     Ok(())
 }
 
 /// [`ops::AddQuant`] prepared. With `acc = (x − z_a)·a_k + (y − z_b)·b_k` (the zero points
-/// folded into `c0`), [`super::quant::shift_round`] is `⌊(acc + 2^(s−1) − [acc < 0]) / 2^s⌋` for
-/// `s > 0` (an arithmetic shift; the `− 1` for negative sums turns half-up into half away from
-/// zero) and `acc` itself for `s = 0`. The output zero point rides in the rounding constant as
-/// `zp · 2^s` (a multiple of `2^s`, so the floor is unchanged) where that cannot overflow.
+/// folded into `c0`), [`super::quant::shift_round`] is `⌊(acc + 2^(s−1)) / 2^s⌋` for `s > 0` (an
+/// arithmetic shift) and `acc` itself for `s = 0`. The output zero point rides in the rounding
+/// constant as `zp · 2^s` (a multiple of `2^s`, so the floor is unchanged) where that cannot
+/// overflow.
 struct AddK {
     ak: i32,
     bk: i32,
@@ -578,14 +553,9 @@ impl AddK {
     }
 
     #[inline(always)]
-    fn one<const ROUND: bool>(&self, x: i8, y: i8) -> i8 {
+    fn one(&self, x: i8, y: i8) -> i8 {
         let acc = i32::from(x) * self.ak + (i32::from(y) * self.bk + self.c0);
-        let t = if ROUND {
-            acc + self.half_zp + (acc >> 31)
-        } else {
-            acc + self.half_zp
-        };
-        let v = (t >> self.s) + self.zp;
+        let v = ((acc + self.half_zp) >> self.s) + self.zp;
         v.max(self.lo).min(self.up) as i8
     }
 }
@@ -639,7 +609,7 @@ mod tests {
             }
         }
         // Exact ties: with the mantissa 2³⁰, `x = ±3·2^j` puts `x·m` on an odd multiple of
-        // `2^(s−1)` for `s = j + 31`, where half away from zero and half up differ.
+        // `2^(s−1)` for `s = j + 31`, where rounding half up and half away from zero differ.
         for j in 1..=30u32 {
             let s = j + 31;
             let Some(m) = Multiplier::new(quant::MIN_MANTISSA, (30 - s as i32) as i8) else {
