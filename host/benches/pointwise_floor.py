@@ -5,7 +5,7 @@ Times straight-line assembly that does one 16 -> 48 channel pixel of the int8 po
 (`core/src/cnn/avx2.rs`) with no loop, memory or dependency overhead, and prints cycles per
 pixel at the clock measured by a chain of dependent adds:
 
-  reduction     8 broadcasts, 48 vpmaddwd (weights from memory), 48 vpaddd
+  reduction     8 broadcasts, 48 vpmaddwd (weights from memory), 42 vpaddd
   + requant     the narrow requantisation of the six vectors and the packs and stores
   f32 FMA       the same 768 multiply-adds as 96 FMAs on 8-lane f32 vectors, register-tiled
                 16 outputs x 6 pixels as tract's kernels are
@@ -36,21 +36,20 @@ def reduction():
 def requant():
     body = []
     for j in range(6):
+        # Rounding half up with the bias and the output zero point in the rounding term
+        # (model format 3): multiply, add, shift.
         body += [
-            f"vpmulld {2048 + 32 * j}(%%rdi), %%ymm{j}, %%ymm{6 + j}",
-            f"vpsrad $31, %%ymm{j}, %%ymm{j}",
-            f"vpaddd %%ymm{6 + j}, %%ymm{j}, %%ymm{j}",
+            f"vpmulld {2048 + 32 * j}(%%rdi), %%ymm{j}, %%ymm{j}",
             f"vpaddd {2304 + 32 * j}(%%rdi), %%ymm{j}, %%ymm{j}",
             f"vpsravd {2560 + 32 * j}(%%rdi), %%ymm{j}, %%ymm{j}",
         ]
     body += [
         "vpackssdw %%ymm1, %%ymm0, %%ymm0", "vpackssdw %%ymm3, %%ymm2, %%ymm2",
+        # The clamp is the saturating packs' own (every exported layer's is the whole range).
         "vpacksswb %%ymm2, %%ymm0, %%ymm0", "vpermd %%ymm0, %%ymm14, %%ymm0",
-        "vpmaxsb %%ymm13, %%ymm0, %%ymm0", "vpminsb %%ymm12, %%ymm0, %%ymm0",
         "vmovdqu %%ymm0, 0(%%rdx)",
         "vpackssdw %%ymm5, %%ymm4, %%ymm4", "vpacksswb %%ymm4, %%ymm4, %%ymm4",
-        "vpermd %%ymm4, %%ymm14, %%ymm4", "vpmaxsb %%ymm13, %%ymm4, %%ymm4",
-        "vpminsb %%ymm12, %%ymm4, %%ymm4", "vmovdqu %%xmm4, 32(%%rdx)",
+        "vpermd %%ymm4, %%ymm14, %%ymm4", "vmovdqu %%xmm4, 32(%%rdx)",
         # The next pixel's staging: 16 input bytes sign-extended into pairs.
         "vpmovsxbw 0(%%rcx), %%ymm11", "vmovdqu %%ymm11, 64(%%rsi)",
     ]

@@ -257,14 +257,34 @@ struct Out {
     zp: m256i,
     lo: m256i,
     hi: m256i,
+    /// The clamp is the whole `i8` range (a linear output, or a ReLU/ReLU6 whose zero point is
+    /// −128 and whose 6 lies at or past 127: every layer the exporter writes), which the
+    /// saturating packs already apply, so [`Self::clamp`] is nothing.
+    full: bool,
 }
 
 impl Out {
     fn new(layer: &Layer<'_>) -> Self {
+        Self::of(&layer.out)
+    }
+
+    fn of(q: &ops::OutQuant) -> Self {
         Self {
-            zp: set_splat_i16_m256i(i16::from(layer.out.zero_point)),
-            lo: set_splat_i8_m256i(layer.out.lo),
-            hi: set_splat_i8_m256i(layer.out.hi),
+            zp: set_splat_i16_m256i(i16::from(q.zero_point)),
+            lo: set_splat_i8_m256i(q.lo),
+            hi: set_splat_i8_m256i(q.hi),
+            full: q.lo == i8::MIN && q.hi == i8::MAX,
+        }
+    }
+
+    /// The activation clamp of packed bytes (a predictable branch, which costs no vector
+    /// instruction, where the two it skips would).
+    #[inline(always)]
+    fn clamp(&self, x: m256i) -> m256i {
+        if self.full {
+            x
+        } else {
+            min_i8_m256i(max_i8_m256i(x, self.lo), self.hi)
         }
     }
 
@@ -305,8 +325,7 @@ impl Out {
             )
         };
         let x = pack_i16_to_i8_m256i(ab, cd);
-        let x = shuffle_av_i32_all_m256i(x, m256i::from(perm));
-        min_i8_m256i(max_i8_m256i(x, self.lo), self.hi)
+        self.clamp(shuffle_av_i32_all_m256i(x, m256i::from(perm)))
     }
 
     /// Two vectors of requantised `i32` → 16 bytes `a0‥7 b0‥7`: the first half of
@@ -1653,7 +1672,7 @@ fn stem_half<const R: bool>(
         )
     };
     let x = pack_i16_to_i8_m256i(ab, cd);
-    let x = min_i8_m256i(max_i8_m256i(x, out_q.lo), out_q.hi);
+    let x = out_q.clamp(x);
     shuffle_av_i8z_half_m256i(x, tr)
 }
 
@@ -1733,11 +1752,7 @@ impl AddV {
                 ((1 << s) >> 1) - (i32::from(q.a_zp) * ak + i32::from(q.b_zp) * bk),
             ),
             sh: m128i::from([i64::from(s), 0]),
-            out: Out {
-                zp: set_splat_i16_m256i(i16::from(q.out.zero_point)),
-                lo: set_splat_i8_m256i(q.out.lo),
-                hi: set_splat_i8_m256i(q.out.hi),
-            },
+            out: Out::of(&q.out),
         }
     }
 
