@@ -477,8 +477,9 @@ fn pointwise_impl(
     };
     let n = s.h * s.w;
     let out = &mut out[..n * cout];
+    let fused = res.is_some();
     with_rq!(nar, R => {
-        Pw::<R> {
+        let g = |res| Pw::<R, false> {
             res,
             src: &src[..n * cin],
             cin,
@@ -489,8 +490,12 @@ fn pointwise_impl(
             wv,
             rq: &rqs,
             out: Out::new(layer),
+        };
+        if fused {
+            g(res).fused().run_all(out)
+        } else {
+            g(None).run_all(out)
         }
-        .run_all(out)
     });
     Some(Ok(os))
 }
@@ -500,8 +505,10 @@ fn const_tile(cin: usize) -> bool {
     matches!(cin, 4 | 8 | 16 | 32 | 48 | 64)
 }
 
-/// A pointwise layer prepared for [`pointwise_impl`]; `N`: requantised narrow ([`rq`]).
-struct Pw<'a, const N: bool> {
+/// A pointwise layer prepared for [`pointwise_impl`]; `N`: requantised narrow ([`rq`]); `F`:
+/// the residual add fused into the stores (`res` is `Some`), a constant so that the plain
+/// layer's loops carry no branch on it.
+struct Pw<'a, const N: bool, const F: bool> {
     /// The residual add fused into the stores, if any: `out` holds the skip input `a`, and each
     /// piece `v` of the projection is stored as `a + v`.
     res: Option<AddV>,
@@ -519,7 +526,25 @@ struct Pw<'a, const N: bool> {
     out: Out,
 }
 
-impl<const N: bool> Pw<'_, N> {
+impl<'a, const N: bool> Pw<'a, N, false> {
+    /// The same layer with the residual add fused (`F`).
+    fn fused(self) -> Pw<'a, N, true> {
+        Pw {
+            res: self.res,
+            src: self.src,
+            cin: self.cin,
+            kp: self.kp,
+            nb: self.nb,
+            cout: self.cout,
+            w: self.w,
+            wv: self.wv,
+            rq: self.rq,
+            out: self.out,
+        }
+    }
+}
+
+impl<const N: bool, const F: bool> Pw<'_, N, F> {
     /// Every output block of every pixel, in register tiles sized to the blocks left.
     fn run_all(&self, out: &mut [i8]) {
         let g = self;
@@ -781,8 +806,7 @@ impl<const N: bool> Pw<'_, N> {
     #[inline(always)]
     fn put(&self, out: &mut [i8], at: usize, n: usize, v: m256i) {
         match &self.res {
-            None => store(out, at, n, v),
-            Some(k) => {
+            Some(k) if F => {
                 if n == 32 {
                     if let Some(Ok(d)) = out.get_mut(at..at + 32).map(<&mut [i8; 32]>::try_from) {
                         // The skip input's 32 bytes, then the projection's.
@@ -797,6 +821,7 @@ impl<const N: bool> Pw<'_, N> {
                 let v = k.add32_onto(a, v);
                 store(out, at, n, v);
             }
+            _ => store(out, at, n, v),
         }
     }
 }
