@@ -557,12 +557,14 @@ impl<const N: bool, const F: bool> Pw<'_, N, F> {
                 // within AVX2's sixteen registers (a spilling tile measured 1.5× slower).
                 // Six blocks (48 channels) as one pixel-wide tile: each pixel's outputs are then a
                 // 32- and a 16-byte store, where two 3 × 2 tiles stored two 24-byte pieces each
-                // (37.4 against 39.2 µs for the Qvga expansion; 6 × 2 measured 42 µs).
+                // (37.4 against 39.2 µs for the Qvga expansion; 6 × 2 measured 42 µs). Two blocks
+                // (the projection) as six pixels: each weight pair loaded serves six (48→16 with
+                // the add at 80×60: 76.3 µs with four pixels, 71.5 with six).
                 6 => g.run::<6, 1>(b0, out),
                 7.. => g.run::<3, 2>(b0, out),
                 4 | 5 => g.run::<4, 2>(b0, out),
                 3 => g.run::<3, 3>(b0, out),
-                2 => g.run::<2, 4>(b0, out),
+                2 => g.run::<2, 6>(b0, out),
                 _ => g.run::<1, 8>(b0, out),
             };
         }
@@ -594,7 +596,9 @@ impl<const N: bool, const F: bool> Pw<'_, N, F> {
         const BLOCK: usize = 32;
         let mut xs = [[0i32; KP]; BLOCK];
         let mut p0 = 0;
-        for blk in self.src.chunks(BLOCK * cin) {
+        // Whole tiles a block (the last block may end in single pixels).
+        let block = BLOCK / P * P;
+        for blk in self.src.chunks(block * cin) {
             let n = blk.len() / cin;
             stage_pairs(xs.as_flattened_mut(), blk);
             // Through memory: without the barrier LLVM forwards the stores above into one
