@@ -24,7 +24,10 @@
 //!   the add's integer factors (one `vpmaddwd` per eight sums, one add of the zero points and
 //!   the rounding term, one shift);
 //! - **stem** (the one-channel `u8` image, four output channels): a lane holds an output pixel,
-//!   its pair two taps; the four channel vectors are transposed into `h × w × 4` bytes.
+//!   its pair two taps; the four channel vectors are transposed into `h × w × 4` bytes;
+//! - **head** (3×3 to a few channels): a lane holds two input channels of one tap of an output
+//!   pixel, the eight lanes of each output summed across at the end; with eight channels in,
+//!   from `i16` rows, two outputs a pass sharing their two loads per row ([`Head::run8`]).
 //!
 //! The activation zero point is folded into the bias (`bias − z·Σw`, wrapping `i32`, exact).
 //! Requantisation is [`super::quant::requantize`] for multipliers `M < 1/4` (`s ≥ 32`, every
@@ -41,7 +44,8 @@
 //! Stack per call (host only; this module is not compiled for the Cortex-M7): the depthwise
 //! staging is sized to the row in three classes, at most ≈ 97 KiB for Kitti-width rows
 //! (stride 1: four 8 KiB-lane `i16` rows; stride 2: three `i32` pair rows);
-//! the 3×3 head ≈ 35 KiB, the stem ≈ 10 KiB, pointwise ≈ 13 KiB. No buffer lives across calls.
+//! the 3×3 head ≈ 35 KiB (13 KiB with eight channels in), the stem ≈ 10 KiB, pointwise
+//! ≈ 13 KiB. No buffer lives across calls.
 
 use safe_arch::*;
 
@@ -1909,11 +1913,42 @@ pub fn conv3x3(
     }
     let w = layer.weights;
     let zp = layer.in_zp;
+    let prep = Prep::new(layer, cout, 9 * cin, false, quant::X_MAX_I8);
+    let nar = prep.nar.is_some();
+    let rqs: [RqV; MAX_CONV_OUT] = core::array::from_fn(|co| {
+        let c = co.min(cout - 1);
+        rq_lanes(layer, &prep, |_| c)
+    });
+    with_rq!(nar, R => {
+        let head = Head::<R> {
+            cin,
+            cout,
+            zp8: zp as i8,
+            rqs: &rqs,
+            out: Out::new(layer),
+        };
+        if cin == 8 && (s.w + 2) * 8 <= HEAD8_ROW {
+            head.run8(w, src, row_stride, s, os, out);
+        } else {
+            head.run_any(&head_weights(w, cin, cout), src, row_stride, s, os, out);
+        }
+    });
+    Some(Ok(os))
+}
+
+/// Longest padded `i16` row of [`Head::run8`] (Kitti's head input is 157 × 8).
+const HEAD8_ROW: usize = 2048;
+
+/// [`head_weights`]' table.
+type HeadWeights = [[[m256i; MAX_SEG_CHUNKS]; 3]; MAX_CONV_OUT];
+
+/// A head's weight chunks for [`Head::run_any`]: `wv[co][ky][k]`, the weights of bytes
+/// `16k .. 16k + 16` of row ky's segment (`3·cin` bytes), zero past its end.
+fn head_weights(w: &[u8], cin: usize, cout: usize) -> HeadWeights {
     let seg = 3 * cin;
     let nc = seg.div_ceil(16);
-    // wv[co][ky][k]: weights of bytes 16k .. 16k + 16 of row ky's segment, zero past its end.
     let mut wv = [[[zeroed_m256i(); MAX_SEG_CHUNKS]; 3]; MAX_CONV_OUT];
-    for co in 0..cout {
+    for co in 0..cout.min(MAX_CONV_OUT) {
         let wc = &w[co * 9 * cin..(co + 1) * 9 * cin];
         for (ky, wk) in wv[co].iter_mut().enumerate() {
             for (k, v) in wk[..nc].iter_mut().enumerate() {
@@ -1929,55 +1964,122 @@ pub fn conv3x3(
             }
         }
     }
-    let prep = Prep::new(layer, cout, 9 * cin, false, quant::X_MAX_I8);
-    let nar = prep.nar.is_some();
-    let rqs: [RqV; MAX_CONV_OUT] = core::array::from_fn(|co| {
-        let c = co.min(cout - 1);
-        rq_lanes(layer, &prep, |_| c)
-    });
-    with_rq!(nar, R => {
-        Head::<R> {
-            cin,
-            cout,
-            zp8: zp as i8,
-            wv: &wv,
-            rqs: &rqs,
-            out: Out::new(layer),
-        }
-        .run_any(nc, src, row_stride, s, os, out)
-    });
-    Some(Ok(os))
+    wv
 }
 
-/// A 3×3 head layer's prepared weights (`wv[co][ky][k]`), requantisation and input zero point;
-/// `R`: requantised narrow ([`rq`]).
+/// A 3×3 head layer's requantisation and input zero point; `R`: requantised narrow ([`rq`]).
 struct Head<'a, const R: bool> {
     cin: usize,
     cout: usize,
     zp8: i8,
-    wv: &'a [[[m256i; MAX_SEG_CHUNKS]; 3]; MAX_CONV_OUT],
     rqs: &'a [RqV; MAX_CONV_OUT],
     out: Out,
 }
 
 impl<const R: bool> Head<'_, R> {
-    /// The segment's chunk count `nc` as a constant for the network's heads (8 and 16 channels
-    /// in), so each patch is read through one checked window and fixed offsets.
+    /// The layer for eight input channels (the network's decoder → head), two output pixels a
+    /// pass from `i16` rows: pixels `x, x + 1` of a staged row are one vector `P0` and `x + 2,
+    /// x + 3` the next, `P1`, so output `x`'s three taps of the row are `P0·(w0, w1) +
+    /// P1·(w2, 0)` and output `x + 1`'s `P0·(0, w0) + P1·(w1, w2)` (each `wk` the tap's eight
+    /// channels): two loads and four `vpmaddwd` per row for the pair, where the generic path
+    /// loads, sign-extends and multiplies four overlapping chunks. `w`: the layer's weights.
+    fn run8(&self, w: &[u8], src: &[i8], row_stride: usize, s: Shape, os: Shape, out: &mut [i8]) {
+        let (cout, zp8) = (self.cout, self.zp8);
+        // Weight vectors per output channel and kernel row: (w0, w1), (w2, 0), (0, w0), (w1, w2).
+        let mut wq = [[[zeroed_m256i(); 4]; 3]; MAX_CONV_OUT];
+        for (co, wc) in wq.iter_mut().enumerate().take(cout) {
+            for (ky, v) in wc.iter_mut().enumerate() {
+                let tap = |kx: usize| -> [i16; 8] {
+                    core::array::from_fn(|c| {
+                        w.get(co * 72 + ky * 24 + kx * 8 + c)
+                            .map_or(0, |&b| i16::from(b as i8))
+                    })
+                };
+                let (t0, t1, t2, z) = (tap(0), tap(1), tap(2), [0i16; 8]);
+                let two = |a: [i16; 8], b: [i16; 8]| -> m256i {
+                    m256i::from(core::array::from_fn::<i16, 16, _>(|l| {
+                        if l < 8 {
+                            a[l]
+                        } else {
+                            b[l - 8]
+                        }
+                    }))
+                };
+                *v = [two(t0, t1), two(t2, z), two(z, t0), two(t1, t2)];
+            }
+        }
+        // Three padded `i16` rows in a ring; past a row's end the zero point (read by the pass
+        // pairs past the output row, which are not stored).
+        let mut rows = [[i16::from(zp8); HEAD8_ROW + 64]; 3];
+        let mut tag = [isize::MIN; 3];
+        let row = s.w * 8;
+        for oy in 0..os.h {
+            ring_update(oy, 1, s.h, &mut tag, |r, iy| {
+                let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + row]);
+                stage16(&mut rows[r][..(s.w + 2) * 8 + 64], line, 8, zp8);
+            });
+            let rs: [&[i16]; 3] = core::array::from_fn(|ky| &rows[(oy + ky) % 3][..]);
+            let orow = &mut out[oy * os.w * cout..(oy + 1) * os.w * cout];
+            for (co, (wc, rc)) in wq.iter().zip(self.rqs).take(cout).enumerate() {
+                let mut ox0 = 0;
+                while ox0 < os.w {
+                    // Eight outputs, four pairs; lane sums reduced across lanes at the end.
+                    let mut accs = [zeroed_m256i(); 8];
+                    for p in 0..4 {
+                        let at = (ox0 + 2 * p) * 8;
+                        for (r, wk) in rs.iter().zip(wc) {
+                            // `ox0 ≤ os.w − 1` and `(os.w + 2)·8 ≤ HEAD8_ROW`, so `at + 32 ≤
+                            // (os.w + 9)·8 < HEAD8_ROW + 64`: always in the buffer.
+                            let Some(win) = r.get(at..at + 32) else {
+                                continue;
+                            };
+                            let (pv, _) = win.as_chunks::<16>();
+                            let (p0, p1) = (m256i::from(pv[0]), m256i::from(pv[1]));
+                            let md = mul_i16_horizontal_add_m256i;
+                            accs[2 * p] = add_i32_m256i(
+                                accs[2 * p],
+                                add_i32_m256i(md(p0, wk[0]), md(p1, wk[1])),
+                            );
+                            accs[2 * p + 1] = add_i32_m256i(
+                                accs[2 * p + 1],
+                                add_i32_m256i(md(p0, wk[2]), md(p1, wk[3])),
+                            );
+                        }
+                    }
+                    let q = rq::<R>(add_i32_m256i(hsum8(&accs), rc.start::<R>()), rc);
+                    let v: [i8; 32] = self.out.pack4::<R>(q, q, q, q).into();
+                    let n = (os.w - ox0).min(8);
+                    if cout == 1 {
+                        orow[ox0..ox0 + n].copy_from_slice(&v[..n]);
+                    } else {
+                        for (l, &b) in v[..n].iter().enumerate() {
+                            orow[(ox0 + l) * cout + co] = b;
+                        }
+                    }
+                    ox0 += 8;
+                }
+            }
+        }
+    }
+
+    /// Any input channel count, the weights as [`head_weights`]; the segment's chunk count
+    /// `nc` a constant for up to 4 chunks (21 channels in), so each patch is read through one
+    /// checked window and fixed offsets.
     fn run_any(
         &self,
-        nc: usize,
+        wv: &HeadWeights,
         src: &[i8],
         row_stride: usize,
         s: Shape,
         os: Shape,
         out: &mut [i8],
     ) {
-        match nc {
-            1 => self.run::<1>(src, row_stride, s, os, out),
-            2 => self.run::<2>(src, row_stride, s, os, out),
-            3 => self.run::<3>(src, row_stride, s, os, out),
-            4 => self.run::<4>(src, row_stride, s, os, out),
-            _ => self.run::<MAX_SEG_CHUNKS>(src, row_stride, s, os, out),
+        match (3 * self.cin).div_ceil(16) {
+            1 => self.run::<1>(wv, src, row_stride, s, os, out),
+            2 => self.run::<2>(wv, src, row_stride, s, os, out),
+            3 => self.run::<3>(wv, src, row_stride, s, os, out),
+            4 => self.run::<4>(wv, src, row_stride, s, os, out),
+            _ => self.run::<MAX_SEG_CHUNKS>(wv, src, row_stride, s, os, out),
         }
     }
 
@@ -1986,6 +2088,7 @@ impl<const R: bool> Head<'_, R> {
     /// read staged bytes or the slack.
     fn run<const NC: usize>(
         &self,
+        wv: &HeadWeights,
         src: &[i8],
         row_stride: usize,
         s: Shape,
@@ -2010,7 +2113,7 @@ impl<const R: bool> Head<'_, R> {
             });
             let rs: [&[i8]; 3] = core::array::from_fn(|ky| &rows[(oy + ky) % 3][..]);
             let orow = &mut out[oy * os.w * cout..(oy + 1) * os.w * cout];
-            for (co, (wc, rc)) in self.wv.iter().zip(self.rqs).take(cout).enumerate() {
+            for (co, (wc, rc)) in wv.iter().zip(self.rqs).take(cout).enumerate() {
                 let wc: [&[m256i]; 3] = core::array::from_fn(|ky| &wc[ky][..NC]);
                 // Eight output pixels at a time (the last group repeats its last pixel), each a
                 // dot product over its patch, reduced across lanes into one vector.
