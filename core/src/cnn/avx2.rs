@@ -24,7 +24,9 @@
 //!   the add's integer factors (one `vpmaddwd` per eight sums, one add of the zero points and
 //!   the rounding term, one shift);
 //! - **stem** (the one-channel `u8` image, four output channels): a lane holds an output pixel,
-//!   its pair two taps; the four channel vectors are transposed into `h × w × 4` bytes;
+//!   its pair two taps; the four channel vectors are transposed into `h × w × 4` bytes. At
+//!   stride 2 the image rows are staged as `i16` rows, whose lanes are already the horizontal
+//!   tap pairs ([`Stem::run_s2`]);
 //! - **head** (3×3 to a few channels): a lane holds two input channels of one tap of an output
 //!   pixel, the eight lanes of each output summed across at the end; with eight channels in,
 //!   from `i16` rows, two outputs a pass sharing their two loads per row ([`Head::run8`]).
@@ -44,7 +46,7 @@
 //! Stack per call (host only; this module is not compiled for the Cortex-M7): the depthwise
 //! staging is sized to the row in three classes, at most ≈ 97 KiB for Kitti-width rows
 //! (stride 1: four 8 KiB-lane `i16` rows; stride 2: three `i32` pair rows);
-//! the 3×3 head ≈ 35 KiB (13 KiB with eight channels in), the stem ≈ 10 KiB, pointwise
+//! the 3×3 head ≈ 35 KiB (13 KiB with eight channels in), the stem ≈ 13 KiB, pointwise
 //! ≈ 13 KiB. No buffer lives across calls.
 
 use safe_arch::*;
@@ -1578,7 +1580,23 @@ pub fn conv3x3_image(
         rqs,
         out: Out::new(layer),
     };
-    with_rq!(nar, R => k.run::<R>(src, row_stride, s, os, st, out));
+    if st == 2 {
+        // Tap pairs of the `i16`-row form ([`Stem::run_s2`]): the three rows' (kx 0, kx 1), the
+        // kx 2 column of rows 0 and 1, row 2's kx 2 with a zero.
+        // Tap 9 is the zero.
+        let wt = |c: usize, t: usize| layer.weights.get(c * 9 + t).filter(|_| t < 9);
+        let wt = |c: usize, t: usize| wt(c, t).map_or(0, |&v| i32::from(v as i8));
+        let taps = [(0, 1), (3, 4), (6, 7), (2, 5), (8, 9)];
+        let k2 = Stem {
+            wv: core::array::from_fn(|c| {
+                taps.map(|(a, b)| set_splat_i32_m256i(pair(wt(c, a), wt(c, b))))
+            }),
+            ..k
+        };
+        with_rq!(nar, R => k2.run_s2::<R>(src, row_stride, s, os, out));
+    } else {
+        with_rq!(nar, R => k.run_s1::<R>(src, row_stride, s, os, out));
+    }
     Some(Ok(os))
 }
 
@@ -1590,14 +1608,14 @@ struct Stem {
 }
 
 impl Stem {
-    /// The rows of the stem's output; `R`: requantised narrow ([`rq`]).
-    fn run<const R: bool>(
+    /// The rows of the stem's output at stride 1 (from byte rows); `R`: requantised narrow
+    /// ([`rq`]).
+    fn run_s1<const R: bool>(
         &self,
         src: &[u8],
         row_stride: usize,
         s: Shape,
         os: Shape,
-        st: usize,
         out: &mut [i8],
     ) {
         let (wv, rqs, out_q) = (&self.wv, &self.rqs, &self.out);
@@ -1607,16 +1625,15 @@ impl Stem {
             0i8, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15, 0, 4, 8, 12, 1, 5, 9, 13, 2, 6,
             10, 14, 3, 7, 11, 15,
         ]);
-        // Staged image rows in a ring indexed by (iy + 1) mod 3, zero (the image's zero point) in
-        // the pad: stride 1, `a` = [0, row, 0]; stride 2, `a` = [0, odd pixels], `b` = even pixels.
-        let mut ra = [[0u8; MAX_STEM_ROW * 2 + SLACK]; 3];
-        let mut rb = [[0u8; MAX_STEM_ROW + SLACK]; 3];
+        // Staged image rows `[0, row, 0]` in a ring indexed by (iy + 1) mod 3 (zero, the image's
+        // zero point, in the pad).
+        let mut ra = [[0u8; MAX_STEM_ROW + SLACK]; 3];
         let mut tag = [isize::MIN; 3];
         let zero = [0u8; 16 + SLACK];
         for oy in 0..os.h {
-            ring_update(oy, st, s.h, &mut tag, |r, iy| {
+            ring_update(oy, 1, s.h, &mut tag, |r, iy| {
                 let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + s.w]);
-                stage_image(&mut ra[r], &mut rb[r], line, st);
+                stage_image(&mut ra[r], line);
             });
             // Tap t = 3·ky + kx of output pixel j is byte j of `taps[t]`; a tenth, zero tap.
             let taps: [&[u8]; 10] = core::array::from_fn(|t| {
@@ -1624,13 +1641,7 @@ impl Stem {
                     return &zero[..];
                 }
                 let (ky, kx) = (t / 3, t % 3);
-                let r = (oy * st + ky) % 3;
-                match (st, kx) {
-                    (1, _) => &ra[r][kx..],
-                    (_, 0) => &ra[r][..],
-                    (_, 1) => &rb[r][..],
-                    _ => &ra[r][1..],
-                }
+                &ra[(oy + ky) % 3][kx..]
             });
             let orow = &mut out[oy * ow * 4..(oy + 1) * ow * 4];
             // Whole blocks of 8 pixels: the nine tap rows and the output row as fixed-size pieces
@@ -1663,6 +1674,80 @@ impl Stem {
                 j0 += 8;
             }
         }
+    }
+
+    /// Stride 2 from `i16` rows: each image row zero-extended once, padded by a zero pixel in
+    /// front, so lane `j` of the row read as `i32` is the pair `(x[2j − 1], x[2j])` (taps kx 0
+    /// and 1 of output `j`) and lane `j` of the row one lane on is `(x[2j + 1], x[2j + 2])`,
+    /// whose first is tap kx 2. Rows 0 and 1's kx 2 are paired by one shift and blend, row 2's
+    /// goes with a zero weight: six loads and two instructions form the five tap pairs of eight
+    /// pixels, where the byte rows take nine loads, five unpacks and five extensions. `wv`
+    /// holds the pairs in that order (`conv3x3_image`).
+    fn run_s2<const R: bool>(
+        &self,
+        src: &[u8],
+        row_stride: usize,
+        s: Shape,
+        os: Shape,
+        out: &mut [i8],
+    ) {
+        let (wv, rqs, out_q) = (&self.wv, &self.rqs, &self.out);
+        let ow = os.w;
+        let tr = m256i::from([
+            0i8, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15, 0, 4, 8, 12, 1, 5, 9, 13, 2, 6,
+            10, 14, 3, 7, 11, 15,
+        ]);
+        // Rows in a ring indexed by (iy + 1) mod 3; element e is pixel e − 1, zero outside the
+        // image. A pass reads elements 2·j0 ‥ 2·j0 + 18 for j0 < ow, below 2·ow + 17 ≤ s.w + 18.
+        const LEN: usize = 2 * MAX_STEM_ROW + SLACK;
+        let mut rows = [[0i16; LEN]; 3];
+        let mut tag = [isize::MIN; 3];
+        let used = (s.w + 32).min(LEN);
+        for oy in 0..os.h {
+            ring_update(oy, 2, s.h, &mut tag, |r, iy| {
+                let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + s.w]);
+                stage_image16(&mut rows[r][..used], line);
+            });
+            let rs: [&[i16]; 3] = core::array::from_fn(|ky| &rows[(2 * oy + ky) % 3][..used]);
+            let orow = &mut out[oy * ow * 4..(oy + 1) * ow * 4];
+            let mut j0 = 0;
+            while j0 < ow {
+                // Rows' pairs at lane j0 (a) and j0 + 1 (b); in the row (see above).
+                let ld = |r: &[i16], e: usize| -> m256i {
+                    match r.get(e..e + 16).map(<&[i16; 16]>::try_from) {
+                        Some(Ok(v)) => m256i::from(*v),
+                        _ => zeroed_m256i(),
+                    }
+                };
+                let a: [m256i; 3] = core::array::from_fn(|ky| ld(rs[ky], 2 * j0));
+                let b: [m256i; 3] = core::array::from_fn(|ky| ld(rs[ky], 2 * j0 + 2));
+                // (x0[2j + 1], x1[2j + 1]): row 0's low half of each lane, row 1's moved up.
+                let v = blend_imm_i16_m256i::<0b1010_1010>(b[0], shl_imm_u32_m256i::<16>(b[1]));
+                let x = stem_half::<R>(&[a[0], a[1], a[2], v, b[2]], wv, rqs, out_q, tr);
+                store(orow, j0 * 4, (ow - j0).min(8) * 4, x);
+                j0 += 8;
+            }
+        }
+    }
+}
+
+/// Stages one image row for [`Stem::run_s2`]: `a[0] = 0`, `a[1..=w]` the row zero-extended,
+/// zero after (`None`: all zero).
+fn stage_image16(a: &mut [i16], line: Option<&[u8]>) {
+    a.fill(0);
+    let Some(line) = line else {
+        return;
+    };
+    let Some(mid) = a.get_mut(1..1 + line.len()) else {
+        return;
+    };
+    let (d16, dr) = mid.as_chunks_mut::<16>();
+    let (s16, sr) = line.as_chunks::<16>();
+    for (d, s) in d16.iter_mut().zip(s16) {
+        *d = convert_to_i16_m256i_from_u8_m128i(m128i::from(*s)).into();
+    }
+    for (d, &s) in dr.iter_mut().zip(sr) {
+        *d = i16::from(s);
     }
 }
 
@@ -1709,53 +1794,16 @@ fn stem_half<const R: bool>(
     shuffle_av_i8z_half_m256i(x, tr)
 }
 
-/// Stages one image row (`None`: outside the image) for [`conv3x3_image`]: stride 1, `a` =
-/// `[0, row, 0]`; stride 2, `a` = `[0, odd pixels, 0]`, `b` = `[even pixels, 0]` (the
-/// padded row's even and odd columns), deinterleaved 32 pixels at a time.
-fn stage_image(
-    a: &mut [u8; MAX_STEM_ROW * 2 + SLACK],
-    b: &mut [u8; MAX_STEM_ROW + SLACK],
-    line: Option<&[u8]>,
-    st: usize,
-) {
+/// Stages one image row (`None`: outside the image) for [`Stem::run_s1`]: `a` = `[0, row, 0]`.
+fn stage_image(a: &mut [u8; MAX_STEM_ROW + SLACK], line: Option<&[u8]>) {
     let Some(line) = line else {
         a.fill(0);
-        b.fill(0);
         return;
     };
     let w = line.len();
-    if st == 1 {
-        a[0] = 0;
-        a[1..w + 1].copy_from_slice(line);
-        a[w + 1] = 0;
-        return;
-    }
-    // Even bytes to the low 8 of each 128-bit half, odd to the high 8; then the halves' quads
-    // reordered so the 16 even bytes are the low half and the 16 odd the high half.
-    let split = m256i::from([
-        0i8, 2, 4, 6, 8, 10, 12, 14, 1, 3, 5, 7, 9, 11, 13, 15, 0, 2, 4, 6, 8, 10, 12, 14, 1, 3, 5,
-        7, 9, 11, 13, 15,
-    ]);
-    let (chunks, rest) = line.as_chunks::<32>();
-    for (k, c) in chunks.iter().enumerate() {
-        let v = shuffle_av_i8z_half_m256i(m256i::from(*c), split);
-        let v: [u8; 32] = shuffle_ai_i64_all_m256i::<0b11_01_10_00>(v).into();
-        b[16 * k..16 * k + 16].copy_from_slice(&v[..16]);
-        a[1 + 16 * k..17 + 16 * k].copy_from_slice(&v[16..]);
-    }
-    let done = chunks.len() * 16;
-    let (pairs, odd) = rest.as_chunks::<2>();
-    for (j, p) in pairs.iter().enumerate() {
-        b[done + j] = p[0];
-        a[1 + done + j] = p[1];
-    }
-    let (ne, no) = (w.div_ceil(2), w / 2);
-    if let [v] = odd {
-        b[ne - 1] = *v;
-    }
     a[0] = 0;
-    a[1 + no] = 0;
-    b[ne] = 0;
+    a[1..w + 1].copy_from_slice(line);
+    a[w + 1] = 0;
 }
 
 // ------------------------------------------------------------------------------------------
