@@ -26,7 +26,7 @@
 //! - **stem** (the one-channel `u8` image, four output channels): a lane holds an output pixel,
 //!   its pair two taps; the four channel vectors are transposed into `h × w × 4` bytes. At
 //!   stride 2 the image rows are staged as `i16` rows, whose lanes are already the horizontal
-//!   tap pairs ([`Stem::run_s2`]);
+//!   tap pairs ([`Stem::run`]);
 //! - **head** (3×3 to a few channels): a lane holds two input channels of one tap of an output
 //!   pixel, the eight lanes of each output summed across at the end; with eight channels in,
 //!   from `i16` rows, two outputs a pass sharing their two loads per row ([`Head::run8`]).
@@ -1580,8 +1580,9 @@ pub fn conv3x3_image(
         rqs,
         out: Out::new(layer),
     };
+    let img = StemIn { src, row_stride, s };
     if st == 2 {
-        // Tap pairs of the `i16`-row form ([`Stem::run_s2`]): the three rows' (kx 0, kx 1), the
+        // Tap pairs of the `i16`-row form ([`Stem::run`]): the three rows' (kx 0, kx 1), the
         // kx 2 column of rows 0 and 1, row 2's kx 2 with a zero.
         // Tap 9 is the zero.
         let wt = |c: usize, t: usize| layer.weights.get(c * 9 + t).filter(|_| t < 9);
@@ -1593,9 +1594,9 @@ pub fn conv3x3_image(
             }),
             ..k
         };
-        with_rq!(nar, R => k2.run_s2::<R>(src, row_stride, s, os, out));
+        with_rq!(nar, R => k2.run_s2::<R>(img, os, out));
     } else {
-        with_rq!(nar, R => k.run_s1::<R>(src, row_stride, s, os, out));
+        with_rq!(nar, R => k.run_s1::<R>(img, os, out));
     }
     Some(Ok(os))
 }
@@ -1607,24 +1608,35 @@ struct Stem {
     out: Out,
 }
 
+/// The stem's input: the image rows (`row_stride` bytes apart) of an `s.h × s.w` image.
+#[derive(Clone, Copy)]
+struct StemIn<'a> {
+    src: &'a [u8],
+    row_stride: usize,
+    s: Shape,
+}
+
+impl StemIn<'_> {
+    /// Image row `iy`.
+    fn line(&self, iy: usize) -> &[u8] {
+        &self.src[iy * self.row_stride..iy * self.row_stride + self.s.w]
+    }
+}
+
+/// Pixel-major transpose of the 4 × 4 channel-major bytes in each 128-bit half (the stem's
+/// outputs, [`stem_half`]).
+const STEM_TRANSPOSE: [i8; 32] = [
+    0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15, 0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14,
+    3, 7, 11, 15,
+];
+
 impl Stem {
-    /// The rows of the stem's output at stride 1 (from byte rows); `R`: requantised narrow
-    /// ([`rq`]).
-    fn run_s1<const R: bool>(
-        &self,
-        src: &[u8],
-        row_stride: usize,
-        s: Shape,
-        os: Shape,
-        out: &mut [i8],
-    ) {
+    /// The rows of the stem's output at stride 1, each tap a byte row at its offset; `R`:
+    /// requantised narrow ([`rq`]).
+    fn run_s1<const R: bool>(&self, img: StemIn<'_>, os: Shape, out: &mut [i8]) {
         let (wv, rqs, out_q) = (&self.wv, &self.rqs, &self.out);
-        let ow = os.w;
-        // Pixel-major transpose of the 4 × 4 channel-major bytes in each 128-bit half.
-        let tr = m256i::from([
-            0i8, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15, 0, 4, 8, 12, 1, 5, 9, 13, 2, 6,
-            10, 14, 3, 7, 11, 15,
-        ]);
+        let (ow, s) = (os.w, img.s);
+        let tr = m256i::from(STEM_TRANSPOSE);
         // Staged image rows `[0, row, 0]` in a ring indexed by (iy + 1) mod 3 (zero, the image's
         // zero point, in the pad).
         let mut ra = [[0u8; MAX_STEM_ROW + SLACK]; 3];
@@ -1632,7 +1644,7 @@ impl Stem {
         let zero = [0u8; 16 + SLACK];
         for oy in 0..os.h {
             ring_update(oy, 1, s.h, &mut tag, |r, iy| {
-                let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + s.w]);
+                let line = iy.map(|iy| img.line(iy));
                 stage_image(&mut ra[r], line);
             });
             // Tap t = 3·ky + kx of output pixel j is byte j of `taps[t]`; a tenth, zero tap.
@@ -1683,29 +1695,19 @@ impl Stem {
     /// goes with a zero weight: six loads and two instructions form the five tap pairs of eight
     /// pixels, where the byte rows take nine loads, five unpacks and five extensions. `wv`
     /// holds the pairs in that order (`conv3x3_image`).
-    fn run_s2<const R: bool>(
-        &self,
-        src: &[u8],
-        row_stride: usize,
-        s: Shape,
-        os: Shape,
-        out: &mut [i8],
-    ) {
-        let (wv, rqs, out_q) = (&self.wv, &self.rqs, &self.out);
-        let ow = os.w;
-        let tr = m256i::from([
-            0i8, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15, 0, 4, 8, 12, 1, 5, 9, 13, 2, 6,
-            10, 14, 3, 7, 11, 15,
-        ]);
-        // Rows in a ring indexed by (iy + 1) mod 3; element e is pixel e − 1, zero outside the
-        // image. A pass reads elements 2·j0 ‥ 2·j0 + 18 for j0 < ow, below 2·ow + 17 ≤ s.w + 18.
+    fn run_s2<const R: bool>(&self, img: StemIn<'_>, os: Shape, out: &mut [i8]) {
+        let (ow, s) = (os.w, img.s);
+        let tr = m256i::from(STEM_TRANSPOSE);
+        // Rows in a ring indexed by (iy + 1) mod 3; element e is pixel e − 1, zero outside
+        // the image. A pass reads elements 2·j0 ‥ 2·j0 + 18 for j0 < ow, below 2·ow + 17 ≤
+        // s.w + 18.
         const LEN: usize = 2 * MAX_STEM_ROW + SLACK;
         let mut rows = [[0i16; LEN]; 3];
         let mut tag = [isize::MIN; 3];
         let used = (s.w + 32).min(LEN);
         for oy in 0..os.h {
             ring_update(oy, 2, s.h, &mut tag, |r, iy| {
-                let line = iy.map(|iy| &src[iy * row_stride..iy * row_stride + s.w]);
+                let line = iy.map(|iy| img.line(iy));
                 stage_image16(&mut rows[r][..used], line);
             });
             let rs: [&[i16]; 3] = core::array::from_fn(|ky| &rows[(2 * oy + ky) % 3][..used]);
@@ -1723,7 +1725,8 @@ impl Stem {
                 let b: [m256i; 3] = core::array::from_fn(|ky| ld(rs[ky], 2 * j0 + 2));
                 // (x0[2j + 1], x1[2j + 1]): row 0's low half of each lane, row 1's moved up.
                 let v = blend_imm_i16_m256i::<0b1010_1010>(b[0], shl_imm_u32_m256i::<16>(b[1]));
-                let x = stem_half::<R>(&[a[0], a[1], a[2], v, b[2]], wv, rqs, out_q, tr);
+                let px = [a[0], a[1], a[2], v, b[2]];
+                let x = stem_half::<R>(&px, &self.wv, &self.rqs, &self.out, tr);
                 store(orow, j0 * 4, (ow - j0).min(8) * 4, x);
                 j0 += 8;
             }
@@ -1731,8 +1734,8 @@ impl Stem {
     }
 }
 
-/// Stages one image row for [`Stem::run_s2`]: `a[0] = 0`, `a[1..=w]` the row zero-extended,
-/// zero after (`None`: all zero).
+/// Stages one image row for [`Stem::run`] at stride 2: `a[0] = 0`, `a[1..=w]` the row
+/// zero-extended, zero after (`None`: all zero).
 fn stage_image16(a: &mut [i16], line: Option<&[u8]>) {
     a.fill(0);
     let Some(line) = line else {
@@ -1794,7 +1797,8 @@ fn stem_half<const R: bool>(
     shuffle_av_i8z_half_m256i(x, tr)
 }
 
-/// Stages one image row (`None`: outside the image) for [`Stem::run_s1`]: `a` = `[0, row, 0]`.
+/// Stages one image row (`None`: outside the image) for [`Stem::run`] at stride 1: `a` =
+/// `[0, row, 0]`.
 fn stage_image(a: &mut [u8; MAX_STEM_ROW + SLACK], line: Option<&[u8]>) {
     let Some(line) = line else {
         a.fill(0);
@@ -2094,18 +2098,25 @@ impl<const R: bool> Head<'_, R> {
                             );
                         }
                     }
-                    let q = rq::<R>(add_i32_m256i(hsum8(&accs), rc.start::<R>()), rc);
-                    let v: [i8; 32] = self.out.pack4::<R>(q, q, q, q).into();
-                    let n = (os.w - ox0).min(8);
-                    if cout == 1 {
-                        orow[ox0..ox0 + n].copy_from_slice(&v[..n]);
-                    } else {
-                        for (l, &b) in v[..n].iter().enumerate() {
-                            orow[(ox0 + l) * cout + co] = b;
-                        }
-                    }
+                    self.put8(&accs, rc, orow, ox0, os.w, co);
                     ox0 += 8;
                 }
+            }
+        }
+    }
+
+    /// Outputs `ox0 ‥ ox0 + 8` of channel `co` (those below `ow`) of an output row, from the
+    /// eight outputs' lane sums.
+    #[inline(always)]
+    fn put8(&self, accs: &[m256i; 8], rc: &RqV, orow: &mut [i8], ox0: usize, ow: usize, co: usize) {
+        let q = rq::<R>(add_i32_m256i(hsum8(accs), rc.start::<R>()), rc);
+        let v: [i8; 32] = self.out.pack4::<R>(q, q, q, q).into();
+        let n = (ow - ox0).min(8);
+        if self.cout == 1 {
+            orow[ox0..ox0 + n].copy_from_slice(&v[..n]);
+        } else {
+            for (l, &b) in v[..n].iter().enumerate() {
+                orow[(ox0 + l) * self.cout + co] = b;
             }
         }
     }
@@ -2179,16 +2190,7 @@ impl<const R: bool> Head<'_, R> {
                             }
                         }
                     }
-                    let q = rq::<R>(add_i32_m256i(hsum8(&accs), rc.start::<R>()), rc);
-                    let v: [i8; 32] = self.out.pack4::<R>(q, q, q, q).into();
-                    let n = (os.w - ox0).min(8);
-                    if cout == 1 {
-                        orow[ox0..ox0 + n].copy_from_slice(&v[..n]);
-                    } else {
-                        for (l, &b) in v[..n].iter().enumerate() {
-                            orow[(ox0 + l) * cout + co] = b;
-                        }
-                    }
+                    self.put8(&accs, rc, orow, ox0, os.w, co);
                     ox0 += 8;
                 }
             }
