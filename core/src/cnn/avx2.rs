@@ -26,7 +26,7 @@
 //! - **stem** (the one-channel `u8` image, four output channels): a lane holds an output pixel,
 //!   its pair two taps; the four channel vectors are transposed into `h × w × 4` bytes. At
 //!   stride 2 the image rows are staged as `i16` rows, whose lanes are already the horizontal
-//!   tap pairs ([`Stem::run`]);
+//!   tap pairs ([`Stem::run_s2`]);
 //! - **head** (3×3 to a few channels): a lane holds two input channels of one tap of an output
 //!   pixel, the eight lanes of each output summed across at the end; with eight channels in,
 //!   from `i16` rows, two outputs a pass sharing their two loads per row ([`Head::run8`]).
@@ -1562,39 +1562,31 @@ pub fn conv3x3_image(
     let prep = Prep::new(layer, 4, 9, false, quant::X_MAX_IMAGE);
     let nar = prep.nar.is_some();
     let rqs: [RqV; 4] = core::array::from_fn(|c| rq_lanes(layer, &prep, |_| c));
-    // wv[c][k], every lane: (w[c][2k], w[c][2k + 1]) (tap 9 is zero).
-    let wv: [[m256i; 5]; 4] = core::array::from_fn(|c| {
-        core::array::from_fn(|k| {
-            let wt = |t: usize| {
-                if t < 9 {
-                    i32::from(layer.weights[c * 9 + t] as i8)
-                } else {
-                    0
-                }
-            };
-            set_splat_i32_m256i(pair(wt(2 * k), wt(2 * k + 1)))
-        })
-    });
+    // wv[c][k], every lane: channel c's k-th tap pair (tap t = 3·ky + kx; tap 9 is the zero).
+    // Stride 1 (byte rows): taps (2k, 2k + 1). Stride 2 (`i16` rows, [`Stem::run_s2`]): the
+    // three rows' (kx 0, kx 1), the kx 2 column of rows 0 and 1, row 2's kx 2 with the zero.
+    let taps = if st == 2 {
+        [(0, 1), (3, 4), (6, 7), (2, 5), (8, 9)]
+    } else {
+        [(0, 1), (2, 3), (4, 5), (6, 7), (8, 9)]
+    };
+    let wt = |c: usize, t: usize| {
+        layer
+            .weights
+            .get(c * 9 + t)
+            .filter(|_| t < 9)
+            .map_or(0, |&v| i32::from(v as i8))
+    };
     let k = Stem {
-        wv,
+        wv: core::array::from_fn(|c| {
+            taps.map(|(a, b)| set_splat_i32_m256i(pair(wt(c, a), wt(c, b))))
+        }),
         rqs,
         out: Out::new(layer),
     };
     let img = StemIn { src, row_stride, s };
     if st == 2 {
-        // Tap pairs of the `i16`-row form ([`Stem::run`]): the three rows' (kx 0, kx 1), the
-        // kx 2 column of rows 0 and 1, row 2's kx 2 with a zero.
-        // Tap 9 is the zero.
-        let wt = |c: usize, t: usize| layer.weights.get(c * 9 + t).filter(|_| t < 9);
-        let wt = |c: usize, t: usize| wt(c, t).map_or(0, |&v| i32::from(v as i8));
-        let taps = [(0, 1), (3, 4), (6, 7), (2, 5), (8, 9)];
-        let k2 = Stem {
-            wv: core::array::from_fn(|c| {
-                taps.map(|(a, b)| set_splat_i32_m256i(pair(wt(c, a), wt(c, b))))
-            }),
-            ..k
-        };
-        with_rq!(nar, R => k2.run_s2::<R>(img, os, out));
+        with_rq!(nar, R => k.run_s2::<R>(img, os, out));
     } else {
         with_rq!(nar, R => k.run_s1::<R>(img, os, out));
     }
@@ -1734,7 +1726,7 @@ impl Stem {
     }
 }
 
-/// Stages one image row for [`Stem::run`] at stride 2: `a[0] = 0`, `a[1..=w]` the row
+/// Stages one image row for [`Stem::run_s2`]: `a[0] = 0`, `a[1..=w]` the row
 /// zero-extended, zero after (`None`: all zero).
 fn stage_image16(a: &mut [i16], line: Option<&[u8]>) {
     a.fill(0);
@@ -1797,7 +1789,7 @@ fn stem_half<const R: bool>(
     shuffle_av_i8z_half_m256i(x, tr)
 }
 
-/// Stages one image row (`None`: outside the image) for [`Stem::run`] at stride 1: `a` =
+/// Stages one image row (`None`: outside the image) for [`Stem::run_s1`]: `a` =
 /// `[0, row, 0]`.
 fn stage_image(a: &mut [u8; MAX_STEM_ROW + SLACK], line: Option<&[u8]>) {
     let Some(line) = line else {
